@@ -1,0 +1,172 @@
+r"""The cascade of eq. (3): position loop → desired attitude → command filter → attitude loop.
+
+At every sample the controller reads the state :math:`x_k` and its own memory and returns
+:math:`U_k` with the derivatives of its memory; memory advances by forward Euler (SPEC, discrete-time
+semantics). Interface in the ``init`` / ``step`` style::
+
+    cs = ctrl.init(x0, t0, ref, params)
+    U, cs, info = ctrl.step(cs, x, t, ref, params, dt)
+
+Position channel :math:`i \in \{x,y,z\}`: :math:`u_p = m\,(a_{eq} + u_{sw})` with
+:math:`a_{eq} = \ddot r_{d,i} + g[i=z] + c_i v_i + \text{acc\_corr}_i` (eqs. 7, 11). Then eq. (3):
+
+.. math::
+    U_1 = \lVert u_p\rVert,\quad
+    \phi_d = \arcsin\!\big(\mathrm{clip}((u_x\sin\psi_d - u_y\cos\psi_d)/U_1, -1, 1)\big),\quad
+    \theta_d = \arctan\!\big((u_x\cos\psi_d + u_y\sin\psi_d)/u_z\big).
+
+Command filter (reading) for :math:`\phi_d, \theta_d`: :math:`\ddot\phi_f = \omega_n^2(\phi_d - \phi_f)
+- 2\omega_n\dot\phi_f`, started at :math:`(\phi_d(0), 0)`. Attitude channel
+:math:`i \in \{\phi,\theta,\psi\}` tracks :math:`(\phi_f, \theta_f, \psi_d)`:
+:math:`U_{2,3,4} = (a_{eq} + u_{sw})/f_{1,2,3}` with :math:`a_{eq} = \ddot r_i + c_i\omega_i
+- \text{coupling}_i + \text{acc\_corr}_i` (eqs. 10, 12).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import references
+from ._math import arcsin_clipped, norm
+from ._pytree import pytree_dataclass
+from .gains import Gains
+from .plant import PlantParams, coupling
+from .surfaces import SURFACES
+from .switching import SWITCHING, STState
+
+
+@pytree_dataclass
+class ControllerParams:
+    """What the controller knows: its gains, the nominal plant model and the command-filter ωn (rad/s)."""
+
+    gains: Gains
+    plant: PlantParams
+    wn: jax.Array
+
+
+class ControllerState(NamedTuple):
+    """Controller memory.
+
+    surf_p, surf_a: surface memory of the position and attitude groups (ITSMC: the integral I, ``(3,)``);
+    st: switching-law memory over the six channels (``v``, ``zeta1``, each ``(6,)``);
+    filt_angle, filt_rate: command-filter state :math:`(\\phi_f, \\theta_f)` and rates, ``(2,)`` each.
+    """
+
+    surf_p: Any
+    surf_a: Any
+    st: STState
+    filt_angle: jax.Array
+    filt_rate: jax.Array
+
+
+class ControlInfo(NamedTuple):
+    """Per-step signals: errors ``e (6,)``, their rates ``de (6,)``, sliding variables ``S (6,)``,
+    adaptive gains ``zeta1 (6,)`` and the raw attitude command ``(phi_d, theta_d)`` ``(2,)``."""
+
+    e: jax.Array
+    de: jax.Array
+    S: jax.Array
+    zeta1: jax.Array
+    att_cmd: jax.Array
+
+
+def _st_channels(st: STState, lo: int, hi: int) -> STState:
+    return STState(st.v[lo:hi], st.zeta1[lo:hi])
+
+
+def _pos_vel(x):
+    return jnp.stack([x[0], x[2], x[4]]), jnp.stack([x[1], x[3], x[5]])
+
+
+def _ang_rate(x):
+    return jnp.stack([x[6], x[8], x[10]]), jnp.stack([x[7], x[9], x[11]])
+
+
+@dataclasses.dataclass(frozen=True)
+class Cascade:
+    """Sliding-mode cascade with a static choice of surface and switching law (names in
+    :data:`~jaxsmc.surfaces.SURFACES` and :data:`~jaxsmc.switching.SWITCHING`)."""
+
+    surface: str = "itsmc"
+    switching: str = "adaptive_st"
+
+    @property
+    def _surf(self):
+        return SURFACES[self.surface]
+
+    @property
+    def _sw(self):
+        return SWITCHING[self.switching]
+
+    def _position(self, x, r, dr, ddr, surf_p, st: STState, params: ControllerParams):
+        """Position loop; returns (u_p (3,), e, de, S, dsurf)."""
+        p, g = params.plant, params.gains.channels(0, 3)
+        pos, vel = _pos_vel(x)
+        e, de = pos - r[:3], vel - dr[:3]
+        S, corr, dsurf = self._surf(e, de, surf_p, g)
+        gravity = jnp.stack([0.0 * p.g, 0.0 * p.g, p.g])
+        nominal = ddr[:3] + gravity + p.c[:3] * vel
+        u = p.m * (nominal + corr + self._sw.output(S, _st_channels(st, 0, 3), g))
+        return u, e, de, S, dsurf
+
+    @staticmethod
+    def _attitude_command(u, psid):
+        """Eq. (3): thrust U1 and the desired roll and pitch."""
+        U1 = norm(u)
+        s, c = jnp.sin(psid), jnp.cos(psid)
+        phid = arcsin_clipped((u[0] * s - u[1] * c) / U1)
+        thetad = jnp.arctan((u[0] * c + u[1] * s) / u[2])
+        return U1, jnp.stack([phid, thetad])
+
+    def init(self, x, t, ref, params: ControllerParams) -> ControllerState:
+        """Memory at time ``t`` for state ``x``: ITSMC integrals set so that S(0) = 0, v = 0,
+        ζ1 = ζ1(0), command filter at the initial command with zero rate."""
+        r, dr, ddr = references.evaluate(ref, t)
+        g = params.gains
+        pos, vel = _pos_vel(x)
+        surf_p = self._surf.init(pos - r[:3], vel - dr[:3], g.channels(0, 3))
+        st = self._sw.init(g)
+        u, *_ = self._position(x, r, dr, ddr, surf_p, st, params)
+        _, cmd = self._attitude_command(u, r[3])
+        ang, rate = _ang_rate(x)
+        ra = jnp.concatenate([cmd, r[3:4]])
+        dra = jnp.concatenate([jnp.zeros_like(cmd), dr[3:4]])
+        surf_a = self._surf.init(ang - ra, rate - dra, g.channels(3, 6))
+        return ControllerState(surf_p, surf_a, st, cmd, jnp.zeros_like(cmd))
+
+    def step(self, cs: ControllerState, x, t, ref, params: ControllerParams, dt):
+        """One sample: ``(U_k (4,), next memory, ControlInfo)``, all from values at step k."""
+        r, dr, ddr = references.evaluate(ref, t)
+        p, g_a = params.plant, params.gains.channels(3, 6)
+        u, e_p, de_p, S_p, dsurf_p = self._position(x, r, dr, ddr, cs.surf_p, cs.st, params)
+        U1, cmd = self._attitude_command(u, r[3])
+
+        wn = params.wn
+        filt_acc = wn * wn * (cmd - cs.filt_angle) - 2.0 * wn * cs.filt_rate
+        ang, rate = _ang_rate(x)
+        ra = jnp.concatenate([cs.filt_angle, r[3:4]])
+        dra = jnp.concatenate([cs.filt_rate, dr[3:4]])
+        ddra = jnp.concatenate([filt_acc, ddr[3:4]])
+        e_a, de_a = ang - ra, rate - dra
+        S_a, corr_a, dsurf_a = self._surf(e_a, de_a, cs.surf_a, g_a)
+        nominal_a = ddra + p.c[3:] * rate - coupling(rate, p)
+        acc_a = nominal_a + corr_a + self._sw.output(S_a, _st_channels(cs.st, 3, 6), g_a)
+        U = jnp.concatenate([U1[None], acc_a / p.f])
+
+        S = jnp.concatenate([S_p, S_a])
+        dst = self._sw.deriv(S, cs.st, params.gains)
+        euler = lambda a, da: a + dt * da  # noqa: E731
+        nxt = ControllerState(
+            surf_p=jax.tree.map(euler, cs.surf_p, dsurf_p),
+            surf_a=jax.tree.map(euler, cs.surf_a, dsurf_a),
+            st=jax.tree.map(euler, cs.st, dst),
+            filt_angle=cs.filt_angle + dt * cs.filt_rate,
+            filt_rate=cs.filt_rate + dt * filt_acc,
+        )
+        info = ControlInfo(e=jnp.concatenate([e_p, e_a]), de=jnp.concatenate([de_p, de_a]), S=S,
+                           zeta1=cs.st.zeta1, att_cmd=cmd)
+        return U, nxt, info

@@ -1,0 +1,141 @@
+r"""Closed-loop metrics, accumulated step by step in the scan carry (no stored trajectory needed).
+
+With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Delta t`,
+:math:`T_v = N_v\Delta t`, per error channel :math:`e_i` (x, y, z in m; φ, θ, ψ in rad) and per input
+:math:`U_j` (N, N m):
+
+* ``rmse``  :math:`\sqrt{\tfrac{1}{N_v}\sum_k e_{i,k}^2}`;
+  ``ise`` :math:`\sum_k e_{i,k}^2\Delta t`; ``iae`` :math:`\sum_k |e_{i,k}|\Delta t`;
+  ``itae`` :math:`\sum_k t_k |e_{i,k}|\Delta t`; ``peak_e`` :math:`\max_k |e_{i,k}|`.
+* ``conv_time``: the first time after which :math:`|e_i|` stays below ``tol`` (default 0.02):
+  :math:`(k^\ast + 1)\Delta t` with :math:`k^\ast` the last sample where :math:`|e_i| \ge` tol
+  (0 if none). ``converged`` is false when the last valid sample is still outside the tolerance or
+  the rollout diverged; ``conv_time`` is then the horizon (a censored value).
+* ``tv_rate`` (chattering index): total variation per second,
+  :math:`\tfrac{1}{T_v}\sum_k |U_{j,k} - U_{j,k-1}|`.
+* ``hf_share``: share of the input's power above ``cutoff_hz``: energy of :math:`U_j` after a
+  second-order high-pass (two cascaded first-order sections
+  :math:`y_k = \alpha(y_{k-1} + u_k - u_{k-1})`, :math:`\alpha = RC/(RC + \Delta t)`,
+  :math:`RC = 1/(2\pi f_c)`) over the energy of :math:`U_j - \bar U_j` (Welford variance).
+* ``effort``: :math:`\sum_k U_{j,k}^2\Delta t`; ``peak_U``: :math:`\max_k |U_{j,k}|`.
+* ``diverged``: a state or input became non-finite or some :math:`|x_i|` exceeded the divergence
+  bound; ``t_div`` the time of the first such sample (``inf`` if none).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._pytree import pytree_dataclass
+
+
+@pytree_dataclass
+class MetricParams:
+    """tol: convergence tolerance on |e| (m, rad); cutoff_hz: chattering cut-off frequency (Hz)."""
+
+    tol: jax.Array
+    cutoff_hz: jax.Array
+
+
+class Accumulator(NamedTuple):
+    n: jax.Array          # valid samples
+    ise: jax.Array        # (6,)
+    iae: jax.Array
+    itae: jax.Array
+    peak_e: jax.Array
+    last_bad: jax.Array   # (6,) index of the last sample with |e| >= tol, -1 if none
+    tv: jax.Array         # (4,)
+    effort: jax.Array
+    peak_U: jax.Array
+    U_prev: jax.Array
+    hp1: jax.Array        # high-pass stage outputs (4,)
+    hp2: jax.Array
+    hp_energy: jax.Array
+    mean: jax.Array       # Welford mean and M2 of U (4,)
+    m2: jax.Array
+
+
+class Metrics(NamedTuple):
+    rmse: jax.Array
+    ise: jax.Array
+    iae: jax.Array
+    itae: jax.Array
+    peak_e: jax.Array
+    conv_time: jax.Array
+    converged: jax.Array
+    tv_rate: jax.Array
+    hf_share: jax.Array
+    effort: jax.Array
+    peak_U: jax.Array
+    diverged: jax.Array
+    t_div: jax.Array
+
+
+ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+INPUT_CHANNELS = ("U1", "U2", "U3", "U4")
+
+
+def init(U0, dtype) -> Accumulator:
+    z6 = jnp.zeros(6, dtype)
+    z4 = jnp.zeros(4, dtype)
+    return Accumulator(n=jnp.zeros((), dtype), ise=z6, iae=z6, itae=z6, peak_e=z6,
+                       last_bad=jnp.full(6, -1.0, dtype), tv=z4, effort=z4, peak_U=z4, U_prev=U0,
+                       hp1=z4, hp2=z4, hp_energy=z4, mean=z4, m2=z4)
+
+
+def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumulator:
+    """Fold sample k (time t, errors e (6,), inputs U (4,)) in; a non-``valid`` sample changes nothing."""
+    ae = jnp.abs(e)
+    rc = 1.0 / (2.0 * jnp.pi * mp.cutoff_hz)
+    alpha = rc / (rc + dt)
+    dU = U - acc.U_prev
+    hp1 = alpha * (acc.hp1 + dU)
+    hp2 = alpha * (acc.hp2 + hp1 - acc.hp1)
+    n = acc.n + 1.0
+    delta = U - acc.mean
+    mean = acc.mean + delta / n
+    new = Accumulator(
+        n=n,
+        ise=acc.ise + e * e * dt,
+        iae=acc.iae + ae * dt,
+        itae=acc.itae + t * ae * dt,
+        peak_e=jnp.maximum(acc.peak_e, ae),
+        last_bad=jnp.where(ae >= mp.tol, k, acc.last_bad),
+        tv=acc.tv + jnp.abs(dU),
+        effort=acc.effort + U * U * dt,
+        peak_U=jnp.maximum(acc.peak_U, jnp.abs(U)),
+        U_prev=U,
+        hp1=hp1,
+        hp2=hp2,
+        hp_energy=acc.hp_energy + hp2 * hp2,
+        mean=mean,
+        m2=acc.m2 + delta * (U - mean),
+    )
+    return jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, acc)
+
+
+def finalize(acc: Accumulator, diverged, t_div, dt) -> Metrics:
+    """Turn the accumulator into :class:`Metrics` (formulas in the module docstring)."""
+    n = jnp.maximum(acc.n, 1.0)
+    Tv = n * dt
+    still_out = acc.last_bad >= acc.n - 1.0
+    converged = ~still_out & ~diverged
+    conv_time = jnp.where(converged, (acc.last_bad + 1.0) * dt, Tv)
+    return Metrics(
+        rmse=jnp.sqrt(acc.ise / Tv),
+        ise=acc.ise,
+        iae=acc.iae,
+        itae=acc.itae,
+        peak_e=acc.peak_e,
+        conv_time=conv_time,
+        converged=converged,
+        tv_rate=acc.tv / Tv,
+        hf_share=acc.hp_energy / jnp.maximum(acc.m2, jnp.finfo(acc.m2.dtype).tiny),
+        effort=acc.effort,
+        peak_U=acc.peak_U,
+        diverged=diverged,
+        t_div=t_div,
+    )

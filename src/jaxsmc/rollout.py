@@ -1,0 +1,134 @@
+r"""Closed-loop rollout: one ``lax.scan`` over the samples of a 1 kHz sampled-data loop.
+
+At sample :math:`k`, :math:`t_k = k\,\Delta t` (SPEC, discrete-time semantics):
+
+1. the controller reads :math:`x_k` and its memory and returns :math:`U_k`, :math:`S_k` and its
+   memory's derivatives, all from values at step :math:`k`;
+2. its memory advances by forward Euler;
+3. the plant advances by the configured integrator over :math:`[t_k, t_k + \Delta t]` with
+   :math:`U_k` held (zero-order hold) and :math:`d` evaluated at the integrator's stages.
+
+Metrics are accumulated in the carry (:mod:`jaxsmc.metrics`), so ``store=False`` rollouts keep no
+per-step data. A sample whose next state or input is non-finite, or leaves the divergence bound,
+ends the valid part of the rollout: the state and memory freeze there, ``diverged`` and ``t_div``
+are reported, and later logged samples repeat the last valid values (``valid`` is false).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import metrics as M
+from .config import Config
+from .controller import Cascade, ControllerState
+from .integrators import INTEGRATORS
+from .plant import dynamics
+
+
+class Trajectory(NamedTuple):
+    """Logged samples (every ``decimate``-th): ``t (n,)``, ``x (n,12)``, ``U (n,4)``, ``e (n,6)``,
+    ``S (n,6)``, ``zeta1 (n,6)``, the controller memory ``ctrl`` (leaves with a leading ``n`` axis)
+    and ``valid (n,)`` (false after a divergence)."""
+
+    t: jax.Array
+    x: jax.Array
+    U: jax.Array
+    e: jax.Array
+    S: jax.Array
+    zeta1: jax.Array
+    ctrl: ControllerState
+    valid: jax.Array
+
+
+class Carry(NamedTuple):
+    x: jax.Array
+    ctrl: ControllerState
+    acc: M.Accumulator
+    diverged: jax.Array
+    t_div: jax.Array
+    last: tuple  # last valid (U, e, S), repeated in the log after a divergence
+
+
+class Result(NamedTuple):
+    """A rollout's outputs: ``traj`` (None when ``store=False``), ``metrics`` and the final carry."""
+
+    traj: Any
+    metrics: M.Metrics
+    final: Carry
+
+
+def _all_finite(tree):
+    leaves = jax.tree.leaves(tree)
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves]))
+
+
+def make_step(cfg: Config):
+    """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments)."""
+    dt = cfg.sim.dt
+    ctrl = Cascade(cfg.surface)
+    integrate = INTEGRATORS[cfg.sim.integrator]
+    cparams = cfg.controller_params()
+    dtype = cfg.x0.dtype
+
+    def step(c: Carry, k):
+        t = k.astype(dtype) * dt
+        U, cs, info = ctrl.step(c.ctrl, c.x, t, cfg.reference, cparams, dt)
+        rhs = lambda s, x: dynamics(x, U, cfg.disturbance(s), cfg.plant)  # noqa: E731
+        x = integrate(rhs, t, c.x, dt)
+        ok = (_all_finite((x, U, cs)) & (jnp.max(jnp.abs(x)) <= cfg.divergence_bound))
+        valid = ~c.diverged & ok
+        acc = M.update(c.acc, k.astype(dtype), t, info.e, U, valid, cfg.metrics, dt)
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
+        last = keep((U, info.e, info.S), c.last)
+        log = (t, c.x, *last, info.zeta1, c.ctrl, valid)
+        nxt = Carry(x=keep(x, c.x), ctrl=keep(cs, c.ctrl), acc=acc, diverged=c.diverged | ~ok,
+                    t_div=jnp.where(c.diverged | ok, c.t_div, t), last=last)
+        return nxt, log
+
+    return step
+
+
+def init_carry(cfg: Config) -> Carry:
+    """Carry at :math:`t = 0`: initial state, controller memory, empty accumulator."""
+    dtype = cfg.x0.dtype
+    t0 = jnp.zeros((), dtype)
+    cs = Cascade(cfg.surface).init(cfg.x0, t0, cfg.reference, cfg.controller_params())
+    # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
+    U0, _, info = Cascade(cfg.surface).step(cs, cfg.x0, t0, cfg.reference, cfg.controller_params(),
+                                             cfg.sim.dt)
+    return Carry(x=cfg.x0, ctrl=cs, acc=M.init(U0, dtype), diverged=jnp.zeros((), bool),
+                 t_div=jnp.full((), jnp.inf, dtype), last=(U0, info.e, info.S))
+
+
+def rollout(cfg: Config, *, store: bool = True, decimate: int = 1) -> Result:
+    """Simulate ``cfg`` over ``cfg.sim.n_steps`` samples in one ``lax.scan``.
+
+    Args:
+        cfg: the configuration (a pytree; its ``sim`` and ``surface`` are static).
+        store: keep the logged trajectory; with ``False`` only the streamed metrics are returned.
+        decimate: log every ``decimate``-th sample (must divide ``n_steps``).
+    """
+    n = cfg.sim.n_steps
+    if decimate < 1 or n % decimate:
+        raise ValueError(f"decimate={decimate} must be a positive divisor of n_steps={n}")
+    step = make_step(cfg)
+    carry = init_carry(cfg)
+    ks = jnp.arange(0, n, decimate, dtype=jnp.int32)
+
+    def body(c, k0):
+        c, log = step(c, k0)
+        if decimate > 1:
+            c = jax.lax.fori_loop(1, decimate, lambda i, cc: step(cc, k0 + i)[0], c)
+        return c, (log if store else None)
+
+    final, logs = jax.lax.scan(body, carry, ks)
+    met = M.finalize(final.acc, final.diverged, final.t_div, cfg.sim.dt)
+    traj = Trajectory(*logs) if store else None
+    return Result(traj, met, final)
+
+
+simulate = jax.jit(rollout, static_argnames=("store", "decimate"))
+"""``jax.jit`` of :func:`rollout`; recompiles only when the static parts of the config change."""

@@ -1,0 +1,54 @@
+r"""Adaptive super-twisting switching law, eqs. (11)–(14), per channel (arrays of shape ``(n,)``).
+
+.. math::
+    u_{sw} = -\zeta_1 |S|^{1/2}\,\mathrm{sign}(S) + v, \qquad \dot v = -\zeta_2\,\mathrm{sign}(S),
+    \qquad \zeta_2 = 2\tau\zeta_1
+
+.. math::
+    \dot\zeta_1 = \begin{cases} \varepsilon\sqrt{\vartheta/2}\;\mathrm{sign}(|S| - \mu) & \zeta_1 > \zeta_m \\
+                                \eta & \text{otherwise} \end{cases}
+
+with :math:`\zeta_1(0)` = ``gains.zeta1_0`` and :math:`v(0) = 0`. :math:`u_{sw}` is an acceleration
+(m/s² or rad/s²); the cascade scales it by :math:`m` or :math:`1/f_i`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ._math import sig
+
+
+class STState(NamedTuple):
+    """Memory of the law: integral term ``v`` and adaptive gain ``zeta1``, each ``(n,)``."""
+
+    v: jax.Array
+    zeta1: jax.Array
+
+
+class AdaptiveSuperTwisting:
+    """Pure functions ``init``, ``output`` and ``deriv`` of the adaptive super-twisting law."""
+
+    name = "adaptive_st"
+
+    @staticmethod
+    def init(gains) -> STState:
+        return STState(v=jnp.zeros_like(gains.zeta1_0), zeta1=gains.zeta1_0)
+
+    @staticmethod
+    def output(S, st: STState, gains):
+        return -st.zeta1 * sig(S, 0.5) + st.v
+
+    @staticmethod
+    def deriv(S, st: STState, gains) -> STState:
+        zeta2 = 2.0 * gains.tau * st.zeta1
+        dv = -zeta2 * jnp.sign(S)
+        adapt = gains.eps * jnp.sqrt(gains.vartheta / 2.0) * jnp.sign(jnp.abs(S) - gains.mu)
+        dzeta1 = jnp.where(st.zeta1 > gains.zetam, adapt, gains.eta)
+        return STState(v=dv, zeta1=dzeta1)
+
+
+SWITCHING = {"adaptive_st": AdaptiveSuperTwisting()}
