@@ -14,9 +14,10 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
 * ``tv_rate`` (chattering index): total variation per second,
   :math:`\tfrac{1}{T_v}\sum_k |U_{j,k} - U_{j,k-1}|`.
 * ``hf_share``: share of the input's power above ``cutoff_hz``: energy of :math:`U_j` after a
-  second-order high-pass (two cascaded first-order sections
-  :math:`y_k = \alpha(y_{k-1} + u_k - u_{k-1})`, :math:`\alpha = RC/(RC + \Delta t)`,
-  :math:`RC = 1/(2\pi f_c)`) over the energy of :math:`U_j - \bar U_j` (Welford variance).
+  second-order high-pass (two cascaded first-order Tustin sections
+  :math:`y_k = a(u_k - u_{k-1}) - b\,y_{k-1}`, :math:`a = K/(1+K)`, :math:`b = (1-K)/(1+K)`,
+  :math:`K = 2RC/\Delta t`, :math:`RC = 1/(2\pi f_c)`; unit gain at Nyquist) over the energy of
+  :math:`U_j - \bar U_j` (Welford variance).
 * ``effort``: :math:`\sum_k U_{j,k}^2\Delta t`; ``peak_U``: :math:`\max_k |U_{j,k}|`.
 * ``diverged``: a state or input became non-finite or some :math:`|x_i|` exceeded the divergence
   bound; ``t_div`` the time of the first such sample (``inf`` if none).
@@ -89,11 +90,11 @@ def init(U0, dtype) -> Accumulator:
 def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumulator:
     """Fold sample k (time t, errors e (6,), inputs U (4,)) in; a non-``valid`` sample changes nothing."""
     ae = jnp.abs(e)
-    rc = 1.0 / (2.0 * jnp.pi * mp.cutoff_hz)
-    alpha = rc / (rc + dt)
+    K = 2.0 / (2.0 * jnp.pi * mp.cutoff_hz * dt)
+    a, b = K / (1.0 + K), (1.0 - K) / (1.0 + K)
     dU = U - acc.U_prev
-    hp1 = alpha * (acc.hp1 + dU)
-    hp2 = alpha * (acc.hp2 + hp1 - acc.hp1)
+    hp1 = a * dU - b * acc.hp1
+    hp2 = a * (hp1 - acc.hp1) - b * acc.hp2
     n = acc.n + 1.0
     delta = U - acc.mean
     mean = acc.mean + delta / n

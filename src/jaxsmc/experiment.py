@@ -1,0 +1,99 @@
+"""The paper's experiment and single runs: simulate, collect numpy results, write tables.
+
+``run(raw)`` simulates one validated configuration with the full trajectory; ``compare(raw)`` runs
+the three surfaces on it. Results are plain dicts of numpy arrays so they can be written, plotted
+and compared without JAX.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from . import references
+from .config import build
+from .io import atomic_write, metrics_dict
+from .metrics import ERROR_CHANNELS, INPUT_CHANNELS
+from .rollout import simulate
+
+SURFACE_LABELS = {"itsmc": "ASTITSMC", "lsmc": "ASTLSMC", "tsmc": "ASTTSMC"}
+
+
+def run(raw: dict) -> dict:
+    """Simulate a validated raw config; return numpy ``t, x, U, e, S, zeta1, valid``, ``metrics``
+    (a JSON-ready dict), ``t_div`` (None if it did not diverge) and the reference samples ``r``."""
+    cfg = build(raw)
+    res = simulate(cfg)
+    tr = jax.tree.map(np.asarray, res.traj)
+    r = np.asarray(jax.vmap(lambda t: references.evaluate(cfg.reference, t)[0])(tr.t))
+    met = metrics_dict(res.metrics)
+    return dict(t=tr.t, x=tr.x, U=tr.U, e=tr.e, S=tr.S, zeta1=tr.zeta1, valid=tr.valid, r=r,
+                metrics=met, t_div=met["t_div"])
+
+
+def compare(raw: dict, surfaces=("itsmc", "lsmc", "tsmc")) -> dict:
+    """Run each surface on ``raw`` (everything else unchanged); returns label → :func:`run` result."""
+    out = {}
+    for s in surfaces:
+        r = copy.deepcopy(raw)
+        r["controller"]["surface"] = s
+        out[SURFACE_LABELS[s]] = run(r)
+    return out
+
+
+COLUMNS = ["controller", "channel", "status", "conv_time", "rmse", "iae", "itae", "peak", "tv_rate",
+           "hf_share", "effort"]
+
+
+def table_rows(results: dict) -> list[dict]:
+    """One row per (controller, channel): tracking metrics for error channels, chattering
+    (``tv_rate``, ``hf_share``) and ``effort`` for input channels."""
+    rows = []
+    for name, res in results.items():
+        m = res["metrics"]
+        status = f"diverged at {m['t_div']:.3f} s" if m["diverged"] else "ok"
+        for ch in ERROR_CHANNELS:
+            e = m["errors"][ch]
+            rows.append(dict(controller=name, channel=ch, status=status,
+                             conv_time=e["conv_time"], rmse=e["rmse"], iae=e["iae"], itae=e["itae"],
+                             peak=e["peak"]))
+        for ch in INPUT_CHANNELS:
+            u = m["inputs"][ch]
+            rows.append(dict(controller=name, channel=ch, status=status, peak=u["peak"],
+                             tv_rate=u["tv_rate"], hf_share=u["hf_share"], effort=u["effort"]))
+    return rows
+
+
+def _fmt(v, key, row):
+    if v is None:
+        return "not converged" if key == "conv_time" and row["channel"] in ERROR_CHANNELS else ""
+    if isinstance(v, str):
+        return v
+    return f"{v:.4g}"
+
+
+def write_tables(results: dict, outdir: str | Path, horizon: float) -> list[Path]:
+    """Write ``table.csv`` and ``table.md``. Metrics of a diverged run cover its valid part only
+    (the status column says so); a tracking channel that never settles reads "not converged"."""
+    rows = table_rows(results)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in COLUMNS})
+    paths = [atomic_write(Path(outdir) / "table.csv", buf.getvalue())]
+    md = [f"Metrics over the valid part of each run (horizon {horizon:g} s). conv_time: first time "
+          "after which |e| stays under the tolerance; tv_rate: total variation of the input per "
+          "second (chattering index); hf_share: share of input power above the cut-off; effort: "
+          "∫U² dt.", ""]
+    md.append("| " + " | ".join(COLUMNS) + " |")
+    md.append("|" + "---|" * len(COLUMNS))
+    for row in rows:
+        md.append("| " + " | ".join(_fmt(row.get(k), k, row) for k in COLUMNS) + " |")
+    paths.append(atomic_write(Path(outdir) / "table.md", "\n".join(md) + "\n"))
+    return paths

@@ -1,0 +1,96 @@
+"""Writing results: every file goes to a temporary name in its directory and is renamed into
+place, so an interrupted or failed command never leaves a half-written file."""
+
+from __future__ import annotations
+
+import io as _io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, Metrics
+
+
+def atomic_write(path: str | Path, data: bytes | str) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _clean(v):
+    """JSON-safe value: non-finite floats become ``None``."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.ndarray):
+        return _clean(v.tolist())
+    return v
+
+
+def write_json(path, obj) -> Path:
+    return atomic_write(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+
+
+def write_npz(path, **arrays) -> Path:
+    buf = _io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    return atomic_write(path, buf.getvalue())
+
+
+def metrics_dict(m: Metrics) -> dict:
+    """Metrics of one rollout as nested dicts keyed by channel name (JSON-ready)."""
+    m = Metrics(*(np.asarray(a) for a in m))
+    per_error = {
+        ch: {"rmse": m.rmse[i], "ise": m.ise[i], "iae": m.iae[i], "itae": m.itae[i],
+             "peak": m.peak_e[i], "converged": m.converged[i],
+             "conv_time": m.conv_time[i] if m.converged[i] else None}
+        for i, ch in enumerate(ERROR_CHANNELS)
+    }
+    per_input = {
+        ch: {"tv_rate": m.tv_rate[j], "hf_share": m.hf_share[j], "effort": m.effort[j],
+             "peak": m.peak_U[j]}
+        for j, ch in enumerate(INPUT_CHANNELS)
+    }
+    return {"diverged": bool(m.diverged), "t_div": float(m.t_div) if m.diverged else None,
+            "errors": per_error, "inputs": per_input}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return repr(float(v))
+
+
+def toml_dumps(raw: dict) -> str:
+    """Write a dict of sections of scalars, strings and flat arrays as TOML (the subset configs use)."""
+    out = []
+    for section, table in raw.items():
+        out.append(f"[{section}]")
+        out += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        out.append("")
+    return "\n".join(out)

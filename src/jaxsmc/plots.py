@@ -1,0 +1,113 @@
+"""Figures of the paper's comparison (a)–(f) plus the control inputs, as PNG files.
+
+Every function takes ``runs``: a mapping from a label to a dict with numpy arrays ``t, x, U, e,
+zeta1, valid`` (a rollout's trajectory) and ``t_div`` (``None`` if it did not diverge). A diverged
+run is drawn up to its divergence and marked there.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .io import atomic_write  # noqa: E402
+
+ERR_LABELS = ["$e_x$ (m)", "$e_y$ (m)", "$e_z$ (m)", r"$e_\phi$ (rad)", r"$e_\theta$ (rad)",
+              r"$e_\psi$ (rad)"]
+IN_LABELS = ["$U_1$ (N)", "$U_2$ (N m)", "$U_3$ (N m)", "$U_4$ (N m)"]
+
+
+def _valid(run):
+    return np.asarray(run["valid"], bool)
+
+
+def _save(fig, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return atomic_write(path, buf.getvalue())
+
+
+def _mark(ax, run):
+    if run.get("t_div") is not None:
+        ax.axvline(run["t_div"], color="k", ls=":", lw=0.8)
+        ax.annotate(f"diverged {run['t_div']:.3f} s", (run["t_div"], ax.get_ylim()[1]), fontsize=7,
+                    ha="left", va="top", rotation=90)
+
+
+def _limit(ax, runs, key, i, ref_values):
+    """Scale the axis to the runs that did not diverge, so a diverging run does not flatten them."""
+    kept = [run[key][_valid(run)][:, i] for run in runs.values() if run.get("t_div") is None]
+    if ref_values is not None:
+        kept.append(ref_values)
+    if not kept or len(kept) == len(runs) + (ref_values is not None):
+        return
+    lo, hi = min(float(np.min(k)) for k in kept), max(float(np.max(k)) for k in kept)
+    pad = 0.15 * (hi - lo) + 1e-9
+    ax.set_ylim(lo - pad, hi + pad)
+
+
+def _series(axes, runs, key, idx, labels, title, ref=None):
+    for j, ax in enumerate(axes):
+        if ref is not None:
+            ax.plot(ref["t"], ref["r"][:, j], "k--", lw=1, label="reference")
+        for name, run in runs.items():
+            v = _valid(run)
+            ax.plot(run["t"][v], run[key][v][:, idx[j]], lw=0.9, label=name)
+        _limit(ax, runs, key, idx[j], ref["r"][:, j] if ref is not None else None)
+        for run in runs.values():
+            _mark(ax, run)
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t (s)")
+
+
+def figures(runs: dict, ref: dict, outdir: str | Path) -> list[Path]:
+    """Write fig_a_3d.png … fig_g_inputs.png into ``outdir``; ``ref`` holds ``t`` and ``r (n,4)``."""
+    outdir = Path(outdir)
+    paths = []
+
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(ref["r"][:, 0], ref["r"][:, 1], ref["r"][:, 2], "k--", lw=1, label="reference")
+    for name, run in runs.items():
+        v = _valid(run)
+        x = run["x"][v]
+        ax.plot(x[:, 0], x[:, 2], x[:, 4], lw=0.9, label=name)
+        if run.get("t_div") is not None:
+            ax.scatter(x[-1, 0], x[-1, 2], x[-1, 4], marker="x", color="k")
+    ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_zlabel("z (m)")
+    ax.set_title("(a) 3-D trajectory")
+    ax.legend(fontsize=7)
+    paths.append(_save(fig, outdir / "fig_a_3d.png"))
+
+    for tag, sl, title in (("b_position_errors", slice(0, 3), "(b) position errors"),
+                           ("c_attitude_errors", slice(3, 6), "(c) attitude errors")):
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+        _series(axes, runs, "e", list(range(6))[sl], ERR_LABELS[sl], title)
+        paths.append(_save(fig, outdir / f"fig_{tag}.png"))
+
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    _series(axes, runs, "x", [0, 2, 4, 10], ["x (m)", "y (m)", "z (m)", r"$\psi$ (rad)"],
+            "(d) tracking of x, y, z, ψ", ref=ref)
+    paths.append(_save(fig, outdir / "fig_d_tracking.png"))
+
+    for tag, sl, title in (("e_gains_position", slice(0, 3), "(e) adaptive gain ζ1, position loop"),
+                           ("f_gains_attitude", slice(3, 6), "(f) adaptive gain ζ1, attitude loop")):
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+        names = ["x", "y", "z", "φ", "θ", "ψ"][sl]
+        _series(axes, runs, "zeta1", list(range(6))[sl], [f"ζ1 {n}" for n in names], title)
+        paths.append(_save(fig, outdir / f"fig_{tag}.png"))
+
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    _series(axes, runs, "U", [0, 1, 2, 3], IN_LABELS, "(g) control inputs")
+    paths.append(_save(fig, outdir / "fig_g_inputs.png"))
+    return paths

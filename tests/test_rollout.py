@@ -1,0 +1,111 @@
+"""Rollout: batching, gradients, compilation, divergence handling, metrics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxsmc
+from jaxsmc import metrics as M
+
+
+def _cfg(overrides=(), surface=None, dtype=np.float64):
+    return jaxsmc.build(jaxsmc.load("paper", overrides=list(overrides), surface=surface), dtype)
+
+
+def test_vmap_equals_one_by_one():
+    base = _cfg(["sim.T=1"])
+    amps = jnp.array([0.0, 0.7, 1.5, 3.0])
+    batched = jax.vmap(lambda a: jaxsmc.rollout(
+        jax.tree.map(lambda x: x, base).__class__(**{**base.__dict__, "disturbance":
+            jaxsmc.disturbances.Sine(a, base.disturbance.omega)}), store=False).metrics)
+    mb = jax.jit(batched)(amps)
+    for i, a in enumerate(amps):
+        cfg = _cfg(["sim.T=1", f"disturbance.amplitude={float(a)}"])
+        mi = jaxsmc.simulate(cfg, store=False).metrics
+        for name, v in zip(M.Metrics._fields, mi):
+            np.testing.assert_allclose(np.asarray(getattr(mb, name))[i], np.asarray(v), rtol=1e-10,
+                                       atol=1e-12, err_msg=name)
+
+
+def test_store_false_and_decimate_give_the_same_metrics():
+    cfg = _cfg(["sim.T=1"])
+    full = jaxsmc.simulate(cfg)
+    lean = jaxsmc.simulate(cfg, store=False)
+    dec = jaxsmc.simulate(cfg, decimate=10)
+    assert lean.traj is None
+    for a, b, c in zip(full.metrics, lean.metrics, dec.metrics):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(c))
+    np.testing.assert_array_equal(np.asarray(dec.traj.x), np.asarray(full.traj.x)[::10])
+
+
+def test_gradients_wrt_plant_and_lambda_are_finite():
+    cfg = _cfg(["sim.T=0.5"])
+
+    def cost(plant, lam1):
+        c = cfg.__class__(**{**cfg.__dict__, "plant": plant,
+                             "gains": cfg.gains.__class__(**{**cfg.gains.__dict__, "lam1": lam1})})
+        m = jaxsmc.rollout(c, store=False).metrics
+        return jnp.sum(m.ise) + 1e-4 * jnp.sum(m.tv_rate)
+
+    gp, gl = jax.jit(jax.grad(cost, argnums=(0, 1)))(cfg.plant, cfg.gains.lam1)
+    leaves = jax.tree.leaves(gp) + [gl]
+    assert all(bool(jnp.all(jnp.isfinite(g))) for g in leaves)
+    assert float(jnp.abs(gp.m)) > 0 and float(jnp.max(jnp.abs(gl))) > 0
+
+
+def test_second_call_does_not_recompile():
+    cfg1 = _cfg(["sim.T=0.3"])
+    jaxsmc.simulate(cfg1)
+    n = jaxsmc.simulate._cache_size()
+    cfg2 = _cfg(["sim.T=0.3", "disturbance.amplitude=2", "gains.lam1=[1,2,3,4,5,6]", "plant.m=3"])
+    jaxsmc.simulate(cfg2)
+    assert jaxsmc.simulate._cache_size() == n
+
+
+def test_divergence_is_detected_frozen_and_finite():
+    res = jaxsmc.simulate(_cfg(["sim.T=1"], surface="lsmc"))
+    m = res.metrics
+    assert bool(m.diverged)
+    t_div = float(m.t_div)
+    assert 0.2 < t_div < 0.3
+    for leaf in jax.tree.leaves(res.traj) + jax.tree.leaves(m._replace(t_div=jnp.zeros(()))):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    valid = np.asarray(res.traj.valid)
+    k = int(np.argmin(valid))
+    assert not valid[k:].any() and valid[:k].all()
+    np.testing.assert_allclose(np.asarray(res.traj.t)[k], t_div)
+    x = np.asarray(res.traj.x)
+    np.testing.assert_array_equal(x[k + 1:], np.broadcast_to(x[k + 1], x[k + 1:].shape))
+    assert not bool(np.any(np.asarray(m.converged)))
+
+
+def test_float32_runs_and_converges():
+    res = jaxsmc.simulate(_cfg(dtype=np.float32))
+    assert res.traj.x.dtype == np.float32
+    assert not bool(res.metrics.diverged)
+    assert bool(np.all(np.asarray(res.metrics.converged)))
+
+
+def _stream(e, U, dt=1e-3, tol=0.02, cutoff=20.0):
+    mp = M.MetricParams(jnp.float64(tol), jnp.float64(cutoff))
+    acc = M.init(jnp.asarray(U[0]), jnp.float64)
+    for k in range(len(e)):
+        acc = M.update(acc, jnp.float64(k), k * dt, jnp.asarray(e[k]), jnp.asarray(U[k]),
+                       jnp.bool_(True), mp, dt)
+    return M.finalize(acc, jnp.bool_(False), jnp.inf, dt)
+
+
+def test_metrics_known_answers():
+    dt, n = 1e-3, 4000
+    t = np.arange(n) * dt
+    e = np.exp(-t)[:, None] * np.ones(6)
+    U = np.stack([np.sin(2 * np.pi * 2 * t), np.sin(2 * np.pi * 250 * t), np.zeros(n), t], 1)
+    m = _stream(e, U)
+    # |e| = exp(-t) < 0.02 from t = ln 50 on
+    np.testing.assert_allclose(np.asarray(m.conv_time), np.log(50.0), atol=dt)
+    np.testing.assert_allclose(np.asarray(m.iae), 1 - np.exp(-4.0), rtol=2e-3)
+    # total variation of sin(2 pi f t) is 4 f per second (250 Hz is sampled at its peaks); of a ramp, its slope
+    np.testing.assert_allclose(np.asarray(m.tv_rate)[[0, 1, 3]], [8.0, 1000.0, 1.0], rtol=5e-3)
+    hf = np.asarray(m.hf_share)
+    assert hf[0] < 0.02 and hf[1] > 0.9
