@@ -16,7 +16,7 @@ def spow(x, a):
     ax = jnp.abs(x)
     nz = ax > 0
     safe = jnp.where(nz, ax, 1.0)
-    return jnp.where(nz, safe ** a, 0.0)
+    return jnp.where(nz, jnp.exp(a * jnp.log(safe)), 0.0)  # exp∘log: XLA:CPU's pow is 3x slower
 
 
 def sig(x, a):
@@ -36,3 +36,46 @@ def norm(v, axis=0):
     sq = jnp.sum(v * v, axis=axis)
     nz = sq > 0
     return jnp.where(nz, jnp.sqrt(jnp.where(nz, sq, 1.0)), 0.0)
+
+
+# --- sine and cosine for the plant's hot path ------------------------------------------------
+# XLA:CPU lowers jnp.sin to a slow element loop (about 4 ns an element here, against 0.2 ns for a
+# multiply-add), and the RK4 plant needs twelve sines and cosines a step. ``sincos`` computes both
+# with one Cody–Waite range reduction by π/2 and the fdlibm (float64) or Cephes (float32) minimax
+# kernels on [-π/4, π/4], in plain arithmetic XLA vectorises. Accuracy: within 2 ulp of libm for
+# |x| < 2^19 (checked in tests); beyond that the reduction loses digits but stays finite.
+
+_F64 = dict(
+    p1=1.57079632673412561417e+00, p2=6.07710050630396597660e-11, p3=2.02226624871116645580e-21,
+    s=(-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+       2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10),
+    c=(4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+       -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11),
+)
+_F32 = dict(
+    p1=1.5703125, p2=4.837512969970703125e-4, p3=7.54978995489188216e-8,
+    s=(-1.6666654611e-1, 8.3321608736e-3, -1.9515295891e-4),
+    c=(4.166664568298827e-2, -1.388731625493765e-3, 2.443315711809948e-5),
+)
+
+
+def _horner(z, coeffs):
+    acc = coeffs[-1]
+    for c in coeffs[-2::-1]:
+        acc = c + z * acc
+    return acc
+
+
+def sincos(x):
+    r""":math:`(\sin x, \cos x)` for float32 or float64 ``x``, vectorisable by XLA."""
+    x = jnp.asarray(x)
+    k = _F64 if x.dtype == jnp.float64 else _F32
+    n = jnp.floor(x * (2.0 / jnp.pi) + 0.5)
+    r = ((x - n * k["p1"]) - n * k["p2"]) - n * k["p3"]
+    z = r * r
+    s = r + r * z * _horner(z, k["s"])
+    c = 1.0 - 0.5 * z + z * z * _horner(z, k["c"])
+    q = n.astype(jnp.int32)
+    odd = (q & 1) == 1
+    s, c = jnp.where(odd, c, s), jnp.where(odd, s, c)
+    return jnp.where((q & 2) == 2, -s, s), jnp.where(((q + 1) & 2) == 2, -c, c)

@@ -1,5 +1,9 @@
 r"""The cascade of eq. (3): position loop → desired attitude → command filter → attitude loop.
 
+Shapes: every per-channel array is ``(n, *batch)`` with the batch axes trailing (empty for one
+scenario), so one code path serves a single rollout and a batch laid out with the batch as the
+minor (contiguous) axis.
+
 At every sample the controller reads the state :math:`x_k` and its own memory and returns
 :math:`U_k` with the derivatives of its memory; memory advances by forward Euler (SPEC, discrete-time
 semantics). Interface in the ``init`` / ``step`` style::
@@ -78,6 +82,21 @@ def _st_channels(st: STState, lo: int, hi: int) -> STState:
     return STState(st.v[lo:hi], st.zeta1[lo:hi])
 
 
+def _like(a, x):
+    """Give ``a`` (a reference of shape ``(4,)``) trailing unit axes to broadcast against ``x``."""
+    return a.reshape(a.shape + (1,) * (x.ndim - a.ndim))
+
+
+def _cat(*parts):
+    """Concatenate along the channel axis, broadcasting the trailing batch axes first."""
+    batch = jnp.broadcast_shapes(*(p.shape[1:] for p in parts))
+    return jnp.concatenate([jnp.broadcast_to(p, p.shape[:1] + batch) for p in parts])
+
+
+def _reference(ref, t, x):
+    return tuple(_like(a, x) for a in references.evaluate(ref, t))
+
+
 def _pos_vel(x):
     return jnp.stack([x[0], x[2], x[4]]), jnp.stack([x[1], x[3], x[5]])
 
@@ -111,7 +130,7 @@ class Cascade:
         gravity = jnp.stack([0.0 * p.g, 0.0 * p.g, p.g])
         nominal = ddr[:3] + gravity + p.c[:3] * vel
         u = p.m * (nominal + corr + self._sw.output(S, _st_channels(st, 0, 3), g))
-        return u, e, de, S, dsurf
+        return jax.lax.optimization_barrier(u), e, de, S, dsurf
 
     @staticmethod
     def _attitude_command(u, psid):
@@ -125,7 +144,7 @@ class Cascade:
     def init(self, x, t, ref, params: ControllerParams) -> ControllerState:
         """Memory at time ``t`` for state ``x``: ITSMC integrals set so that S(0) = 0, v = 0,
         ζ1 = ζ1(0), command filter at the initial command with zero rate."""
-        r, dr, ddr = references.evaluate(ref, t)
+        r, dr, ddr = _reference(ref, t, x)
         g = params.gains
         pos, vel = _pos_vel(x)
         surf_p = self._surf.init(pos - r[:3], vel - dr[:3], g.channels(0, 3))
@@ -133,31 +152,31 @@ class Cascade:
         u, *_ = self._position(x, r, dr, ddr, surf_p, st, params)
         _, cmd = self._attitude_command(u, r[3])
         ang, rate = _ang_rate(x)
-        ra = jnp.concatenate([cmd, r[3:4]])
-        dra = jnp.concatenate([jnp.zeros_like(cmd), dr[3:4]])
+        ra = _cat(cmd, r[3:4])
+        dra = _cat(jnp.zeros_like(cmd), dr[3:4])
         surf_a = self._surf.init(ang - ra, rate - dra, g.channels(3, 6))
         return ControllerState(surf_p, surf_a, st, cmd, jnp.zeros_like(cmd))
 
     def step(self, cs: ControllerState, x, t, ref, params: ControllerParams, dt):
         """One sample: ``(U_k (4,), next memory, ControlInfo)``, all from values at step k."""
-        r, dr, ddr = references.evaluate(ref, t)
+        r, dr, ddr = _reference(ref, t, x)
         p, g_a = params.plant, params.gains.channels(3, 6)
         u, e_p, de_p, S_p, dsurf_p = self._position(x, r, dr, ddr, cs.surf_p, cs.st, params)
-        U1, cmd = self._attitude_command(u, r[3])
+        U1, cmd = jax.lax.optimization_barrier(self._attitude_command(u, r[3]))
 
         wn = params.wn
         filt_acc = wn * wn * (cmd - cs.filt_angle) - 2.0 * wn * cs.filt_rate
         ang, rate = _ang_rate(x)
-        ra = jnp.concatenate([cs.filt_angle, r[3:4]])
-        dra = jnp.concatenate([cs.filt_rate, dr[3:4]])
-        ddra = jnp.concatenate([filt_acc, ddr[3:4]])
+        ra = _cat(cs.filt_angle, r[3:4])
+        dra = _cat(cs.filt_rate, dr[3:4])
+        ddra = _cat(filt_acc, ddr[3:4])
         e_a, de_a = ang - ra, rate - dra
         S_a, corr_a, dsurf_a = self._surf(e_a, de_a, cs.surf_a, g_a)
         nominal_a = ddra + p.c[3:] * rate - coupling(rate, p)
         acc_a = nominal_a + corr_a + self._sw.output(S_a, _st_channels(cs.st, 3, 6), g_a)
-        U = jnp.concatenate([U1[None], acc_a / p.f])
+        U = _cat(U1[None], acc_a / p.f)
 
-        S = jnp.concatenate([S_p, S_a])
+        S = _cat(S_p, S_a)
         dst = self._sw.deriv(S, cs.st, params.gains)
         euler = lambda a, da: a + dt * da  # noqa: E731
         nxt = ControllerState(
@@ -167,6 +186,6 @@ class Cascade:
             filt_angle=cs.filt_angle + dt * cs.filt_rate,
             filt_rate=cs.filt_rate + dt * filt_acc,
         )
-        info = ControlInfo(e=jnp.concatenate([e_p, e_a]), de=jnp.concatenate([de_p, de_a]), S=S,
+        info = ControlInfo(e=_cat(e_p, e_a), de=_cat(de_p, de_a), S=S,
                            zeta1=cs.st.zeta1, att_cmd=cmd)
         return U, nxt, info

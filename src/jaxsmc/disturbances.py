@@ -1,6 +1,6 @@
 r"""External disturbances :math:`d(t) = (d_x, d_y, d_z, d_\phi, d_\theta, d_\psi)` (m/s², rad/s²).
 
-A disturbance is a pytree with ``__call__(t) -> (6,)``.
+A disturbance is a pytree with ``__call__(t) -> (6, *batch)``.
 """
 
 from __future__ import annotations
@@ -22,4 +22,5 @@ class Sine:
     omega: jax.Array
 
     def __call__(self, t):
-        return jnp.broadcast_to(self.amplitude * jnp.sin(self.omega * t), (6,))
+        v = self.amplitude * jnp.sin(self.omega * t)
+        return jnp.broadcast_to(v, (6,) + jnp.shape(v))

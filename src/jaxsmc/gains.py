@@ -1,5 +1,5 @@
-r"""Controller gains as a pytree: every field has shape ``(6,)`` in channel order
-:math:`(x, y, z \mid \phi, \theta, \psi)`.
+r"""Controller gains as a pytree: every field has shape ``(6, *batch)`` in channel order
+:math:`(x, y, z \mid \phi, \theta, \psi)` (``batch`` is empty for one scenario).
 
 =========== ============================================== ==========================
 field       meaning (paper symbol)                          used by
@@ -51,7 +51,7 @@ class Gains:
 
     def channels(self, lo: int, hi: int) -> "Gains":
         """The gains of channels ``lo:hi`` (0:3 position, 3:6 attitude)."""
-        return jax.tree.map(lambda a: a[..., lo:hi], self)
+        return jax.tree.map(lambda a: a[lo:hi], self)
 
 
 GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Gains))

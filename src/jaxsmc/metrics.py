@@ -80,10 +80,13 @@ INPUT_CHANNELS = ("U1", "U2", "U3", "U4")
 
 
 def init(U0, dtype) -> Accumulator:
-    z6 = jnp.zeros(6, dtype)
-    z4 = jnp.zeros(4, dtype)
-    return Accumulator(n=jnp.zeros((), dtype), ise=z6, iae=z6, itae=z6, peak_e=z6,
-                       last_bad=jnp.full(6, -1.0, dtype), tv=z4, effort=z4, peak_U=z4, U_prev=U0,
+    """Empty accumulator; ``U0`` (shape ``(4, *batch)``) is the first input, which sets the batch."""
+    batch = U0.shape[1:]
+    z6 = jnp.zeros((6,) + batch, dtype)
+    z4 = jnp.zeros((4,) + batch, dtype)
+    return Accumulator(n=jnp.zeros(batch, dtype), ise=z6, iae=z6, itae=z6, peak_e=z6,
+                       last_bad=jnp.full((6,) + batch, -1.0, dtype), tv=z4, effort=z4, peak_U=z4,
+                       U_prev=U0,
                        hp1=z4, hp2=z4, hp_energy=z4, mean=z4, m2=z4)
 
 

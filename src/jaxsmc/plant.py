@@ -1,5 +1,8 @@
 r"""Quadrotor plant of eq. (1): twelve states, four inputs.
 
+Shapes: ``(12, *batch)`` for the state, ``(4, *batch)`` for U and ``(6, *batch)`` for d, batch
+axes trailing (none for one scenario); parameters are scalars of shape ``batch`` or broadcastable.
+
 State, in the paper's order, shape ``(12,)``:
 :math:`x = (x, \dot x, y, \dot y, z, \dot z, \phi, \dot\phi, \theta, \dot\theta, \psi, \dot\psi)`
 (m, m/s, rad, rad/s). Input :math:`U = (U_1, U_2, U_3, U_4)`: thrust (N) and three torques (N m).
@@ -25,6 +28,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._math import sincos
 from ._pytree import pytree_dataclass
 
 
@@ -92,9 +96,11 @@ def dynamics(x: jax.Array, U: jax.Array, d: jax.Array, p: PlantParams) -> jax.Ar
     vel = jnp.stack([x[1], x[3], x[5]])
     rates = jnp.stack([x[7], x[9], x[11]])
     c, f = p.c, p.f
-    cphi, sphi = jnp.cos(phi), jnp.sin(phi)
-    cth, sth = jnp.cos(th), jnp.sin(th)
-    cpsi, spsi = jnp.cos(psi), jnp.sin(psi)
+    # One (3, *batch) evaluation of the trigonometry, materialised once: without the barrier XLA
+    # fuses (duplicates) the polynomial into every consumer row.
+    sin, cos = jax.lax.optimization_barrier(sincos(jnp.stack([phi, th, psi])))
+    sphi, sth, spsi = sin[0], sin[1], sin[2]
+    cphi, cth, cpsi = cos[0], cos[1], cos[2]
     thrust = U[0] / p.m
     acc = jnp.stack([
         (cphi * sth * cpsi + sphi * spsi) * thrust,

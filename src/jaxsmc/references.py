@@ -1,6 +1,6 @@
 r"""Reference trajectories :math:`r(t) = (x_d, y_d, z_d, \psi_d)` with exact derivatives.
 
-Each reference is a pytree with a method ``position(t) -> (4,)``; :func:`evaluate` returns
+Each reference is a pytree with a method ``position(t) -> (4, *batch)``; :func:`evaluate` returns
 :math:`(r, \dot r, \ddot r)` by nested forward-mode differentiation (``jax.jvp``), so derivatives are
 exact wherever ``position`` is smooth. Assumption 1 of the paper (twice differentiable) holds for all
 but :class:`Step`, whose derivatives are zero away from the jump.
@@ -40,7 +40,7 @@ class Hover:
     psi: jax.Array
 
     def position(self, t):
-        return jnp.concatenate([self.target + 0.0 * t, jnp.reshape(self.psi + 0.0 * t, (1,))])
+        return jnp.concatenate([self.target + 0.0 * t, (self.psi + 0.0 * t)[None]])
 
 
 @pytree_dataclass
@@ -57,7 +57,7 @@ class Step:
 
     def position(self, t):
         p = jnp.where(t >= self.t_step, self.end, self.start)
-        return jnp.concatenate([p, jnp.reshape(self.psi + 0.0 * t, (1,))])
+        return jnp.concatenate([p, (self.psi + 0.0 * t)[None]])
 
 
 @pytree_dataclass

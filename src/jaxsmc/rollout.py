@@ -12,10 +12,16 @@ Metrics are accumulated in the carry (:mod:`jaxsmc.metrics`), so ``store=False``
 per-step data. A sample whose next state or input is non-finite, or leaves the divergence bound,
 ends the valid part of the rollout: the state and memory freeze there, ``diverged`` and ``t_div``
 are reported, and later logged samples repeat the last valid values (``valid`` is false).
+
+Batching: a config whose leaves carry one trailing batch axis (size B for what varies per scenario,
+size 1 for what is shared; ``x0`` always ``(12, B)``) rolls out B scenarios in the same scan, with
+the batch as the minor axis of every array (see :func:`jaxsmc.batch.stack`). ``jax.vmap`` of
+:func:`rollout` over unbatched configs gives the same numbers.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -60,9 +66,15 @@ class Result(NamedTuple):
     final: Carry
 
 
-def _all_finite(tree):
-    leaves = jax.tree.leaves(tree)
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in leaves]))
+def _all_finite(tree, nb: int):
+    """Per scenario: every element of every leaf finite (reduces all but the ``nb`` trailing axes)."""
+    ok = [jnp.all(jnp.isfinite(a), axis=tuple(range(a.ndim - nb))) for a in jax.tree.leaves(tree)]
+    return functools.reduce(jnp.logical_and, ok)
+
+
+def _expand(a, nb: int):
+    """Trailing unit axes so an unbatched per-channel array broadcasts against a batched one."""
+    return a.reshape(a.shape + (1,) * (nb - (a.ndim - 1))) if a.ndim - 1 < nb else a
 
 
 def make_step(cfg: Config):
@@ -72,13 +84,16 @@ def make_step(cfg: Config):
     integrate = INTEGRATORS[cfg.sim.integrator]
     cparams = cfg.controller_params()
     dtype = cfg.x0.dtype
+    nb = cfg.x0.ndim - 1
 
     def step(c: Carry, k):
         t = k.astype(dtype) * dt
-        U, cs, info = ctrl.step(c.ctrl, c.x, t, cfg.reference, cparams, dt)
-        rhs = lambda s, x: dynamics(x, U, cfg.disturbance(s), cfg.plant)  # noqa: E731
+        # Materialise the controller's outputs once: XLA would otherwise re-derive U inside each of
+        # the integrator's stage fusions (a barrier changes no value, only what is fused).
+        U, cs, info = jax.lax.optimization_barrier(ctrl.step(c.ctrl, c.x, t, cfg.reference, cparams, dt))
+        rhs = lambda s, x: dynamics(x, U, _expand(cfg.disturbance(s), nb), cfg.plant)  # noqa: E731
         x = integrate(rhs, t, c.x, dt)
-        ok = (_all_finite((x, U, cs)) & (jnp.max(jnp.abs(x)) <= cfg.divergence_bound))
+        ok = _all_finite((x, U, cs), nb) & (jnp.max(jnp.abs(x), axis=0) <= cfg.divergence_bound)
         valid = ~c.diverged & ok
         acc = M.update(c.acc, k.astype(dtype), t, info.e, U, valid, cfg.metrics, dt)
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
@@ -91,16 +106,40 @@ def make_step(cfg: Config):
     return step
 
 
+def _varying_axes(a) -> frozenset:
+    """Mesh axes along which ``a`` varies inside ``shard_map`` (empty outside it)."""
+    t = jax.typeof(a)
+    mat = getattr(t, "manual_axis_type", None)
+    return frozenset(mat.varying) if mat is not None else frozenset(getattr(t, "vma", ()))
+
+
+def _vary_like(tree, ref):
+    """Cast the leaves of ``tree`` to vary along every ``shard_map`` axis that some leaf of ``ref``
+    varies along (a scan carry must have one type in and out; constants such as zero accumulators,
+    and anything derived only from replicated parameters, start invariant)."""
+    axes = frozenset().union(*(_varying_axes(a) for a in jax.tree.leaves(ref)))
+
+    def cast(a):
+        missing = tuple(sorted(axes - _varying_axes(a)))
+        return jax.lax.pcast(a, missing, to="varying") if missing else a
+
+    return jax.tree.map(cast, tree) if axes else tree
+
+
 def init_carry(cfg: Config) -> Carry:
-    """Carry at :math:`t = 0`: initial state, controller memory, empty accumulator."""
+    """Carry at :math:`t = 0`: initial state, controller memory, empty accumulator. Every leaf has
+    the batch shape ``cfg.x0.shape[1:]`` as trailing axes."""
     dtype = cfg.x0.dtype
+    batch = cfg.x0.shape[1:]
     t0 = jnp.zeros((), dtype)
-    cs = Cascade(cfg.surface).init(cfg.x0, t0, cfg.reference, cfg.controller_params())
+    ctrl, params = Cascade(cfg.surface), cfg.controller_params()
+    cs = ctrl.init(cfg.x0, t0, cfg.reference, params)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
-    U0, _, info = Cascade(cfg.surface).step(cs, cfg.x0, t0, cfg.reference, cfg.controller_params(),
-                                             cfg.sim.dt)
-    return Carry(x=cfg.x0, ctrl=cs, acc=M.init(U0, dtype), diverged=jnp.zeros((), bool),
-                 t_div=jnp.full((), jnp.inf, dtype), last=(U0, info.e, info.S))
+    U0, _, info = ctrl.step(cs, cfg.x0, t0, cfg.reference, params, cfg.sim.dt)
+    carry = Carry(x=cfg.x0, ctrl=cs, acc=M.init(U0, dtype), diverged=jnp.zeros(batch, bool),
+                  t_div=jnp.full(batch, jnp.inf, dtype), last=(U0, info.e, info.S))
+    full = lambda a: jnp.broadcast_to(a, a.shape[:a.ndim - len(batch)] + batch)  # noqa: E731
+    return _vary_like(jax.tree.map(full, carry), cfg)
 
 
 def rollout(cfg: Config, *, store: bool = True, decimate: int = 1) -> Result:

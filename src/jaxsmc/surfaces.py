@@ -15,6 +15,7 @@ sliced to the group's channels. A new surface is a new class with these two meth
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from ._math import sig, spow
@@ -40,6 +41,7 @@ class ITSMC:
 
     def __call__(self, e, de, I, gains):
         dI = gains.lam1 * sig(e, gains.gam1) + gains.lam2 * sig(de, gains.gam2)
+        dI = jax.lax.optimization_barrier(dI)
         return de + I, -dI, dI
 
 
