@@ -97,6 +97,153 @@ def cmd_compare(args):
     _say(paths, t0)
 
 
+def _progress_printer(label):
+    tty = sys.stderr.isatty()
+
+    def show(p):
+        frac = p.done / p.total
+        eta = p.elapsed / frac * (1 - frac) if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac)
+        start, end = ("\r", "") if tty else ("", "\n")
+        sys.stderr.write(f"{start}{label} [{bar:<30s}] {p.done}/{p.total} "
+                         f"{p.elapsed:6.1f} s, ETA {eta:5.1f} s{end}")
+        if tty and p.done == p.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _eval_manifest(args, raw, spec, chunk, dtype):
+    return {"config": raw, "spec": spec, "n": args.scenarios, "seed": args.seed, "split": args.split,
+            "chunk": chunk, "dtype": dtype}
+
+
+def cmd_evaluate(args):
+    import json
+
+    import numpy as np
+
+    from . import evaluate as E
+    from . import scenarios as S
+    from . import summary as SM
+    from .config import build
+    from .io import write_json, write_npz, atomic_write
+
+    raw = _raw(args)
+    spec = S.load_spec(args.family)
+    if args.scenarios < 1:
+        raise ConfigError(f"--scenarios must be positive, got {args.scenarios}")
+    S.split_key(args.seed, args.split)  # validates the split name
+    if args.memory_budget <= 0:
+        raise ConfigError(f"--memory-budget must be positive, got {args.memory_budget}")
+    devices = E.select_devices(args.devices)
+    t0 = time.perf_counter()
+    cfg = build(raw)
+    dtype = str(cfg.x0.dtype)
+    out = Path(args.out)
+    chunk = args.chunk or E.chunk_size(args.scenarios, len(devices), E.bytes_per_scenario(
+        cfg, S.sample(S.split_key(args.seed, args.split), spec, 1)), args.memory_budget)
+    if chunk % len(devices):
+        raise ConfigError(f"--chunk {chunk} must be a multiple of the {len(devices)} device(s)")
+    manifest = _eval_manifest(args, raw, spec, chunk, dtype)
+    done = {}
+    chunk_dir = out / "chunks"
+    if (out / "manifest.json").exists():
+        old = json.loads((out / "manifest.json").read_text())
+        if old != json.loads(json.dumps(manifest)):
+            raise ConfigError(f"{out} holds an evaluation of another configuration, scenario set or "
+                              "chunk size; choose another --out or remove it")
+        for f in sorted(chunk_dir.glob("chunk_*.npz")):
+            z = np.load(f)
+            from .metrics import Metrics
+
+            done[int(f.stem.split("_")[1])] = Metrics(*(z[k] for k in Metrics._fields))
+        if done:
+            print(f"resuming: {len(done)} chunk(s) already in {chunk_dir}")
+    else:
+        write_json(out / "manifest.json", manifest)
+
+    def save(i, met):
+        write_npz(chunk_dir / f"chunk_{i:05d}.npz", **met._asdict())
+
+    print(f"evaluating {args.scenarios} '{args.family}' scenarios of split '{args.split}' "
+          f"(seed {args.seed}) on {len(devices)} {devices[0].platform} device(s), {dtype}, "
+          f"chunks of {chunk}")
+    try:
+        scen, met = E.evaluate(cfg, spec, n=args.scenarios, seed=args.seed, split=args.split,
+                               devices=devices, chunk=chunk, done=done, on_chunk=save,
+                               progress=_progress_printer("chunks"))
+    except KeyboardInterrupt:
+        n_saved = len(list(chunk_dir.glob("chunk_*.npz")))
+        sys.stderr.write(f"\ninterrupted: {n_saved} finished chunk(s) kept in {chunk_dir}; run the "
+                         "same command again to continue\n")
+        raise SystemExit(130) from None
+    cols = {**S.table(scen), **SM.columns(met)}
+    summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
+    paths = [write_npz(out / "results.npz", **cols),
+             atomic_write(out / "results.csv", SM.to_csv(cols)),
+             write_json(out / "summary.json", summ),
+             atomic_write(out / "summary.md", SM.to_markdown(summ, f"Evaluation: {args.family}, "
+                                                             f"split {args.split}, seed {args.seed}"))]
+    from . import plots
+
+    paths += plots.evaluation_figures(cols, summ, out)
+    if args.replays > 0:
+        paths.append(_worst_replays(raw, spec, args, cols, out, args.replays))
+    d = summ["n_diverged"]
+    print(f"{summ['n']} scenarios: failure rate {summ['failure_rate']:.2%} ({d} diverged); "
+          f"position RMSE p50 {summ['metrics']['rmse.position']['p50']}, "
+          f"p95 {summ['metrics']['rmse.position']['p95']}")
+    _say(paths, t0)
+
+
+def _worst_replays(raw, spec, args, cols, out, k):
+    """Re-simulate the k worst scenarios (diverged first, then by position RMSE) with trajectories."""
+    import numpy as np
+
+    from . import experiment, plots
+    from . import scenarios as S
+
+    score = np.where(cols["diverged"], np.inf, cols["rmse.position"])
+    worst = np.argsort(-score, kind="stable")[:k]
+    key = S.split_key(args.seed, args.split)
+    runs = {f"#{int(cols['index'][i])}": experiment.run(raw, S.sample(key, spec, 1, start=int(i)))
+            for i in worst}
+    return plots.replay_figure(runs, out)
+
+
+def cmd_replay(args):
+    import json
+
+    from . import experiment, plots
+    from . import scenarios as S
+    from .io import write_json, write_npz
+
+    src = Path(args.dir)
+    if not (src / "manifest.json").exists():
+        raise ConfigError(f"{src} is not an evaluation directory (no manifest.json)")
+    man = json.loads((src / "manifest.json").read_text())
+    if not 0 <= args.scenario < man["n"]:
+        raise ConfigError(f"--scenario {args.scenario}: the evaluation has scenarios 0..{man['n'] - 1}")
+    if man["dtype"] == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    t0 = time.perf_counter()
+    sc = S.sample(S.split_key(man["seed"], man["split"]), man["spec"], 1, start=args.scenario)
+    res = experiment.run(man["config"], sc)
+    out = Path(args.out) if args.out else src / f"replay_{args.scenario}"
+    paths = [write_npz(out / "trajectory.npz", **{k: res[k] for k in ("t", "x", "U", "e", "S", "zeta1",
+                                                                       "valid")}),
+             write_json(out / "metrics.json", res["metrics"])]
+    paths += plots.figures({f"scenario {args.scenario}": res}, {"t": res["t"], "r": res["r"]}, out)
+    m = res["metrics"]
+    print(f"scenario {args.scenario}: " + (f"diverged at t = {m['t_div']:.3f} s" if m["diverged"]
+                                           else "no divergence"))
+    _say(paths, t0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxsmc", description="Sliding-mode quadrotor simulator and gain tuner.",
                      formatter_class=_Fmt)
@@ -117,6 +264,39 @@ def build_parser() -> argparse.ArgumentParser:
                        "table.md, table.csv, metrics.json and config.toml into DIR.")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("evaluate", parents=[common], formatter_class=_Fmt,
+                       help="batch evaluation over thousands of disturbance scenarios",
+                       description="Evaluate the controller on N scenarios of a split, sharded over "
+                       "devices and chunked; writes results.npz/csv (per scenario, with seed and "
+                       "family parameters), summary.json/md, ECDF and failure figures and replays of "
+                       "the worst scenarios. Finished chunks are kept in DIR/chunks: an interrupted "
+                       "run continues when the same command is run again.")
+    p.add_argument("--scenarios", type=int, required=True, metavar="N", help="number of scenarios")
+    p.add_argument("--family", default="mixed", metavar="SPEC.toml|NAME",
+                   help="scenario spec file or packaged family (mixed, paper, sines, gusts, steps, "
+                   "model, initial, noise)")
+    p.add_argument("--split", default="test", choices=["train", "val", "test"], help="scenario split")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the splits")
+    p.add_argument("--devices", type=int, default=None, metavar="K",
+                   help="devices to shard over (default: all; on a CPU one per core)")
+    p.add_argument("--chunk", type=int, default=None, help="scenarios per chunk (default: from the "
+                   "memory budget)")
+    p.add_argument("--memory-budget", type=int, default=2 << 30, metavar="BYTES",
+                   help="device memory to size chunks with")
+    p.add_argument("--replays", type=int, default=3, metavar="K",
+                   help="re-simulate and draw the K worst scenarios")
+    p.add_argument("--distributed", action="store_true",
+                   help="call jax.distributed.initialize() first (multi-host runs)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("replay", formatter_class=_Fmt,
+                       help="re-run one scenario of an evaluation with its full trajectory")
+    p.add_argument("dir", metavar="DIR", help="an evaluate output directory")
+    p.add_argument("--scenario", type=int, required=True, metavar="I", help="scenario index")
+    p.add_argument("--out", default=None, metavar="DIR", help="output directory (default DIR/replay_I)")
+    p.set_defaults(func=cmd_replay)
     return parser
 
 
@@ -125,9 +305,18 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     prog = f"jaxsmc {args.command}"
     try:
-        if getattr(args, "x64", False):
-            import jax
+        import jax
 
+        from .evaluate import configure_cpu_devices, enable_compilation_cache
+
+        try:  # one CPU device per core; only possible before JAX starts its backends
+            configure_cpu_devices()
+        except RuntimeError:
+            pass
+        enable_compilation_cache()
+        if getattr(args, "distributed", False):
+            jax.distributed.initialize()
+        if getattr(args, "x64", False):
             jax.config.update("jax_enable_x64", True)
         args.func(args)
     except ConfigError as err:

@@ -301,7 +301,8 @@ class SimSettings:
 class Config:
     """Everything a rollout needs. ``sim`` and ``surface`` are static; every other field is a leaf.
 
-    ``plant`` is the true plant; ``nominal`` (defaults to ``plant``) is the model the controller uses.
+    ``plant`` is the true plant; ``nominal`` (defaults to ``plant``) is the model the controller uses;
+    ``noise`` (a :class:`~jaxsmc.disturbances.MeasurementNoise` or None) corrupts what it sees.
     """
 
     plant: PlantParams
@@ -315,6 +316,7 @@ class Config:
     sim: SimSettings
     surface: str
     nominal: PlantParams | None = None
+    noise: Any = None
 
     def controller_params(self) -> ControllerParams:
         return ControllerParams(self.gains, self.plant if self.nominal is None else self.nominal,

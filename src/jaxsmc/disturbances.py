@@ -1,6 +1,13 @@
 r"""External disturbances :math:`d(t) = (d_x, d_y, d_z, d_\phi, d_\theta, d_\psi)` (m/s², rad/s²).
 
-A disturbance is a pytree with ``__call__(t) -> (6, *batch)``.
+Every disturbance is a pytree with three pure functions, so stateful ones (coloured noise) carry
+their memory through the rollout like the controller does:
+
+* ``init(dtype, batch) -> state``;
+* ``__call__(t, state) -> d`` of shape ``(6, *batch)`` (evaluated at the integrator's stages);
+* ``advance(state, k, dt) -> state`` after sample :math:`k`.
+
+Array fields carry trailing batch axes (none for one scenario).
 """
 
 from __future__ import annotations
@@ -8,12 +15,19 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from . import noise
 from ._pytree import pytree_dataclass
 
+class _Stateless:
+    def init(self, dtype, batch):
+        return ()
+
+    def advance(self, state, k, dt):
+        return ()
 
 @pytree_dataclass
-class Sine:
-    r"""The paper's disturbance scaled: :math:`d_i(t) = A\sin(\omega t)` on all six channels.
+class Sine(_Stateless):
+    r"""The paper's disturbance, scaled: :math:`d_i(t) = A\sin(\omega t)` on all six channels.
 
     amplitude A (m/s², rad/s²), omega ω (rad/s). The paper preset has A = 1, ω = 1.
     """
@@ -21,6 +35,89 @@ class Sine:
     amplitude: jax.Array
     omega: jax.Array
 
-    def __call__(self, t):
+    def __call__(self, t, state=()):
         v = self.amplitude * jnp.sin(self.omega * t)
         return jnp.broadcast_to(v, (6,) + jnp.shape(v))
+
+@pytree_dataclass
+class Sines(_Stateless):
+    r"""Per channel a sum of K sinusoids :math:`d_i(t) = \sum_k a_{ik}\sin(\omega_{ik} t + \varphi_{ik})`.
+
+    amp, freq (rad/s), phase (rad): shape ``(6, K, *batch)``. Bounds (Assumption 2):
+    :math:`|d_i| \le \sum_k |a_{ik}|` and :math:`|\dot d_i| \le \sum_k |a_{ik}|\omega_{ik}`.
+    """
+
+    amp: jax.Array
+    freq: jax.Array
+    phase: jax.Array
+
+    def __call__(self, t, state=()):
+        return jnp.sum(self.amp * jnp.sin(self.freq * t + self.phase), axis=1)
+
+@pytree_dataclass
+class Steps(_Stateless):
+    r"""Steps :math:`d_i(t) = \sum_j s_{ij}\,H(t - t_{ij})` at times ``time`` (s) of sizes ``size``,
+    shape ``(6, J, *batch)``. Breaks Assumption 2 (unbounded :math:`\dot d`) on purpose."""
+
+    time: jax.Array
+    size: jax.Array
+
+    def __call__(self, t, state=()):
+        return jnp.sum(jnp.where(t >= self.time, self.size, 0.0), axis=1)
+
+@pytree_dataclass
+class Gust:
+    r"""Wind gusts on the translational channels: white noise through a first-order Dryden-style
+    shaping filter :math:`H(s) = \sigma\sqrt{2\tau}/(1 + \tau s)`, :math:`\tau = L/V`, sampled exactly
+    at the controller rate and held over each step (zero-order hold):
+
+    .. math::
+        g_{k+1} = a\,g_k + \sigma\sqrt{1-a^2}\,n_k, \qquad a = e^{-\Delta t/\tau},\qquad g_0 \sim \mathcal N(0, \sigma^2)
+
+    a stationary Gauss–Markov process of standard deviation σ (m/s², acceleration applied to
+    x, y, z) and correlation time τ (s). sigma ``(3, *batch)``, tau ``batch``, seed ``batch`` (uint32).
+    """
+
+    sigma: jax.Array
+    tau: jax.Array
+    seed: jax.Array
+
+    def init(self, dtype, batch):
+        return self.sigma * noise.normal(self.seed, 0, 3, dtype, stream=1)
+
+    def __call__(self, t, state):
+        g = state
+        return jnp.concatenate([g, jnp.zeros((3,) + g.shape[1:], g.dtype)])
+
+    def advance(self, state, k, dt):
+        a = jnp.exp(-dt / self.tau)
+        n = noise.normal(self.seed, k + 1, 3, state.dtype, stream=1)
+        return a * state + self.sigma * jnp.sqrt(1.0 - a * a) * n
+
+@pytree_dataclass
+class Sum:
+    """The sum of several disturbances (a tuple ``parts``); its state is the tuple of their states."""
+
+    parts: tuple
+
+    def init(self, dtype, batch):
+        return tuple(p.init(dtype, batch) for p in self.parts)
+
+    def __call__(self, t, state):
+        ds = [p(t, s) for p, s in zip(self.parts, state)]
+        batch = jnp.broadcast_shapes(*(d.shape for d in ds))
+        return sum(jnp.broadcast_to(d, batch) for d in ds)
+
+    def advance(self, state, k, dt):
+        return tuple(p.advance(s, k, dt) for p, s in zip(self.parts, state))
+
+@pytree_dataclass
+class MeasurementNoise:
+    """Gaussian noise on what the controller sees: std ``(12, *batch)`` (state units), seed ``batch``."""
+
+    std: jax.Array
+    seed: jax.Array
+
+    def __call__(self, x, k):
+        return x + self.std * noise.normal(self.seed, k, 12, x.dtype, stream=2)
+

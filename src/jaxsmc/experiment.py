@@ -19,21 +19,34 @@ from . import references
 from .config import build
 from .io import atomic_write, metrics_dict
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS
-from .rollout import simulate
+from .rollout import rollout, simulate
+from .scenarios import apply
 
 SURFACE_LABELS = {"itsmc": "ASTITSMC", "lsmc": "ASTLSMC", "tsmc": "ASTTSMC"}
 
 
-def run(raw: dict) -> dict:
-    """Simulate a validated raw config; return numpy ``t, x, U, e, S, zeta1, valid``, ``metrics``
-    (a JSON-ready dict), ``t_div`` (None if it did not diverge) and the reference samples ``r``."""
+def run(raw: dict, scenario=None) -> dict:
+    """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.scenarios` on top);
+    return numpy ``t, x, U, e, S, zeta1, valid``, ``metrics`` (a JSON-ready dict), ``t_div`` (None
+    if it did not diverge) and the reference samples ``r``."""
     cfg = build(raw)
-    res = simulate(cfg)
-    tr = jax.tree.map(np.asarray, res.traj)
+    if scenario is None:
+        res = simulate(cfg)
+        tr = jax.tree.map(np.asarray, res.traj)
+    else:
+        res = _simulate_scenario(cfg, scenario)
+        tr = jax.tree.map(lambda a: np.asarray(a)[..., 0] if np.ndim(a) > 1 else np.asarray(a),
+                          res.traj)
+        res = res._replace(metrics=jax.tree.map(lambda a: np.asarray(a)[..., 0], res.metrics))
     r = np.asarray(jax.vmap(lambda t: references.evaluate(cfg.reference, t)[0])(tr.t))
     met = metrics_dict(res.metrics)
     return dict(t=tr.t, x=tr.x, U=tr.U, e=tr.e, S=tr.S, zeta1=tr.zeta1, valid=tr.valid, r=r,
                 metrics=met, t_div=met["t_div"])
+
+
+@jax.jit
+def _simulate_scenario(cfg, scenario):
+    return rollout(apply(cfg, scenario))
 
 
 def compare(raw: dict, surfaces=("itsmc", "lsmc", "tsmc")) -> dict:

@@ -111,3 +111,55 @@ def figures(runs: dict, ref: dict, outdir: str | Path) -> list[Path]:
     _series(axes, runs, "U", [0, 1, 2, 3], IN_LABELS, "(g) control inputs")
     paths.append(_save(fig, outdir / "fig_g_inputs.png"))
     return paths
+
+
+def evaluation_figures(cols: dict, summary: dict, outdir: str | Path,
+                       metrics=("rmse.position", "rmse.attitude", "conv_time.y", "tv_rate.U1",
+                                "tv_rate.U2", "effort.U1")) -> list[Path]:
+    """ECDFs of key per-scenario metrics (non-diverged scenarios) and the failure rate."""
+    outdir = Path(outdir)
+    ok = ~np.asarray(cols["diverged"], bool)
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
+    for ax, name in zip(axes.ravel(), metrics):
+        v = np.asarray(cols[name], float)[ok]
+        if name.startswith("conv_time."):
+            v = v[np.asarray(cols["converged." + name.split(".", 1)[1]], bool)[ok]]
+        v = np.sort(v[np.isfinite(v)])
+        if v.size:
+            ax.step(v, np.arange(1, v.size + 1) / v.size, where="post")
+            st = summary["metrics"][name]
+            for q, ls in (("p50", "--"), ("p95", ":")):
+                ax.axvline(st[q], color="k", ls=ls, lw=0.8, label=f"{q} {st[q]:.3g}")
+            ax.legend(fontsize=7)
+        ax.set_title(name, fontsize=9)
+        ax.set_ylabel("ECDF")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{summary['n']} scenarios, failure rate {summary['failure_rate']:.1%}")
+    paths = [_save(fig, outdir / "fig_ecdf.png")]
+
+    fig, ax = plt.subplots(figsize=(4, 3))
+    nd, n = summary["n_diverged"], summary["n"]
+    ax.bar(["converged or bounded", "diverged"], [n - nd, nd], color=["tab:green", "tab:red"])
+    ax.set_title(f"failure rate {summary['failure_rate']:.2%}")
+    paths.append(_save(fig, outdir / "fig_failures.png"))
+    return paths
+
+
+def replay_figure(replays: dict, outdir: str | Path, name: str = "fig_worst_replays.png") -> Path:
+    """Position errors and inputs of re-simulated scenarios (label -> run dict as in :func:`figures`)."""
+    fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
+    for label, run in replays.items():
+        v = _valid(run)
+        for j in range(3):
+            axes[j].plot(run["t"][v], run["e"][v][:, j], lw=0.8, label=label)
+        axes[3].plot(run["t"][v], run["U"][v][:, 1], lw=0.6, label=label)
+        axes[4].plot(run["t"][v], run["U"][v][:, 2], lw=0.6, label=label)
+        for ax in axes:
+            _mark(ax, run)
+    for ax, lab in zip(axes, ERR_LABELS[:3] + IN_LABELS[1:3]):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("worst scenarios, re-simulated")
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, Path(outdir) / name)

@@ -22,6 +22,7 @@ the batch as the minor axis of every array (see :func:`jaxsmc.batch.stack`). ``j
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any, NamedTuple
 
 import jax
@@ -52,6 +53,7 @@ class Trajectory(NamedTuple):
 class Carry(NamedTuple):
     x: jax.Array
     ctrl: ControllerState
+    dist: Any     # disturbance memory (gust filter state), () when stateless
     acc: M.Accumulator
     diverged: jax.Array
     t_div: jax.Array
@@ -77,6 +79,11 @@ def _expand(a, nb: int):
     return a.reshape(a.shape + (1,) * (nb - (a.ndim - 1))) if a.ndim - 1 < nb else a
 
 
+def _measure(cfg: Config, x, k):
+    """What the controller sees: the state, plus measurement noise if the config has any."""
+    return x if cfg.noise is None else cfg.noise(x, k)
+
+
 def make_step(cfg: Config):
     """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments)."""
     dt = cfg.sim.dt
@@ -88,18 +95,21 @@ def make_step(cfg: Config):
 
     def step(c: Carry, k):
         t = k.astype(dtype) * dt
+        seen = _measure(cfg, c.x, k)
         # Materialise the controller's outputs once: XLA would otherwise re-derive U inside each of
         # the integrator's stage fusions (a barrier changes no value, only what is fused).
-        U, cs, info = jax.lax.optimization_barrier(ctrl.step(c.ctrl, c.x, t, cfg.reference, cparams, dt))
-        rhs = lambda s, x: dynamics(x, U, _expand(cfg.disturbance(s), nb), cfg.plant)  # noqa: E731
+        U, cs, info = jax.lax.optimization_barrier(ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt))
+        e = info.e if cfg.noise is None else info.e - (seen - c.x)[0::2]  # true tracking errors
+        rhs = lambda s, x: dynamics(x, U, _expand(cfg.disturbance(s, c.dist), nb), cfg.plant)  # noqa: E731
         x = integrate(rhs, t, c.x, dt)
         ok = _all_finite((x, U, cs), nb) & (jnp.max(jnp.abs(x), axis=0) <= cfg.divergence_bound)
         valid = ~c.diverged & ok
-        acc = M.update(c.acc, k.astype(dtype), t, info.e, U, valid, cfg.metrics, dt)
+        acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt)
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
-        last = keep((U, info.e, info.S), c.last)
+        last = keep((U, e, info.S), c.last)
         log = (t, c.x, *last, info.zeta1, c.ctrl, valid)
-        nxt = Carry(x=keep(x, c.x), ctrl=keep(cs, c.ctrl), acc=acc, diverged=c.diverged | ~ok,
+        nxt = Carry(x=keep(x, c.x), ctrl=keep(cs, c.ctrl),
+                    dist=cfg.disturbance.advance(c.dist, k, dt), acc=acc, diverged=c.diverged | ~ok,
                     t_div=jnp.where(c.diverged | ok, c.t_div, t), last=last)
         return nxt, log
 
@@ -133,28 +143,56 @@ def init_carry(cfg: Config) -> Carry:
     batch = cfg.x0.shape[1:]
     t0 = jnp.zeros((), dtype)
     ctrl, params = Cascade(cfg.surface), cfg.controller_params()
-    cs = ctrl.init(cfg.x0, t0, cfg.reference, params)
+    seen = _measure(cfg, cfg.x0, jnp.int32(0))
+    cs = ctrl.init(seen, t0, cfg.reference, params)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
-    U0, _, info = ctrl.step(cs, cfg.x0, t0, cfg.reference, params, cfg.sim.dt)
-    carry = Carry(x=cfg.x0, ctrl=cs, acc=M.init(U0, dtype), diverged=jnp.zeros(batch, bool),
-                  t_div=jnp.full(batch, jnp.inf, dtype), last=(U0, info.e, info.S))
+    U0, _, info = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt)
+    carry = Carry(x=cfg.x0, ctrl=cs, dist=cfg.disturbance.init(dtype, batch), acc=M.init(U0, dtype),
+                  diverged=jnp.zeros(batch, bool), t_div=jnp.full(batch, jnp.inf, dtype),
+                  last=(U0, info.e, info.S))
     full = lambda a: jnp.broadcast_to(a, a.shape[:a.ndim - len(batch)] + batch)  # noqa: E731
     return _vary_like(jax.tree.map(full, carry), cfg)
 
 
-def rollout(cfg: Config, *, store: bool = True, decimate: int = 1) -> Result:
+def segment_length(n: int) -> int:
+    """The divisor of ``n`` closest to :math:`\sqrt n`: the default checkpoint segment."""
+    divs = [d for d in range(1, n + 1) if n % d == 0]
+    return min(divs, key=lambda d: (abs(d - math.sqrt(n)), d))
+
+
+def rollout(cfg: Config, *, store: bool = True, decimate: int = 1,
+            checkpoint: int | None = None) -> Result:
     """Simulate ``cfg`` over ``cfg.sim.n_steps`` samples in one ``lax.scan``.
 
     Args:
         cfg: the configuration (a pytree; its ``sim`` and ``surface`` are static).
         store: keep the logged trajectory; with ``False`` only the streamed metrics are returned.
         decimate: log every ``decimate``-th sample (must divide ``n_steps``).
+        checkpoint: for reverse-mode gradients of metrics-only rollouts: a segment length L
+            dividing ``n_steps`` (0 picks :func:`segment_length`). The scan runs over segments of
+            L samples, each segment and each step under ``jax.checkpoint`` (nested
+            checkpointing): the backward pass keeps n/L + L carries instead of every step's
+            intermediates, so memory is flat in the horizon, for about one more forward pass.
     """
     n = cfg.sim.n_steps
     if decimate < 1 or n % decimate:
         raise ValueError(f"decimate={decimate} must be a positive divisor of n_steps={n}")
     step = make_step(cfg)
     carry = init_carry(cfg)
+    if checkpoint is not None:
+        if store:
+            raise ValueError("checkpoint applies to metrics-only rollouts (store=False)")
+        L = segment_length(n) if checkpoint == 0 else checkpoint
+        if L < 1 or n % L:
+            raise ValueError(f"checkpoint segment {L} must divide n_steps={n}")
+        inner = jax.checkpoint(lambda c, k: (step(c, k)[0], None))
+
+        @jax.checkpoint
+        def segment(c, k0):
+            return jax.lax.scan(inner, c, k0 + jnp.arange(L, dtype=jnp.int32))[0], None
+
+        final, _ = jax.lax.scan(segment, carry, jnp.arange(0, n, L, dtype=jnp.int32))
+        return Result(None, M.finalize(final.acc, final.diverged, final.t_div, cfg.sim.dt), final)
     ks = jnp.arange(0, n, decimate, dtype=jnp.int32)
 
     def body(c, k0):
@@ -169,5 +207,5 @@ def rollout(cfg: Config, *, store: bool = True, decimate: int = 1) -> Result:
     return Result(traj, met, final)
 
 
-simulate = jax.jit(rollout, static_argnames=("store", "decimate"))
+simulate = jax.jit(rollout, static_argnames=("store", "decimate", "checkpoint"))
 """``jax.jit`` of :func:`rollout`; recompiles only when the static parts of the config change."""

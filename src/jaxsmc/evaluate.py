@@ -1,0 +1,159 @@
+r"""Batch evaluation over scenarios: chunked, sharded over devices, metrics streamed in the carry.
+
+:func:`make_evaluator` builds one compiled function per (config structure, chunk size, devices):
+``shard_map`` over a 1-D mesh of devices splits the scenario (minor) axis, the base config is
+replicated, the carry is cast to vary along the mesh axis before the scan (see
+:mod:`jaxsmc.rollout`), and each device rolls its share out in one ``lax.scan`` keeping only the
+streamed metrics, so memory is flat in the horizon. :func:`evaluate` runs the chunks, optionally
+saving each finished chunk so an interrupted run can continue.
+
+On a CPU host, call :func:`configure_cpu_devices` before JAX starts (the CLI does) so XLA sees one
+CPU device per core: one CPU device computes on one core.
+
+Several hosts: start every process with ``jax.distributed.initialize()`` (``jaxsmc evaluate
+--distributed``), so ``jax.devices()`` lists every host's devices; the mesh spans them all and each
+process feeds its addressable shard (see ``docs/sharding.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from . import scenarios as S
+from .config import Config, ConfigError
+from .metrics import Metrics
+from .rollout import init_carry, rollout
+
+AXIS = "scenarios"
+
+
+def configure_cpu_devices(n: int | None = None) -> int:
+    """Ask XLA for ``n`` CPU devices (default: one per core). Must run before JAX initialises its
+    backends; returns the number requested."""
+    n = n or os.cpu_count() or 1
+    jax.config.update("jax_num_cpu_devices", n)
+    return n
+
+
+def enable_compilation_cache(path: str | None = None) -> str:
+    """Persist compiled executables across runs (``~/.cache/jaxsmc/xla`` by default)."""
+    path = path or os.path.join(os.path.expanduser("~"), ".cache", "jaxsmc", "xla")
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
+def select_devices(k: int | None):
+    """The first ``k`` devices (all if None); more than exist is an error."""
+    devs = jax.devices()
+    if k is None:
+        return devs
+    if k < 1 or k > len(devs):
+        raise ConfigError(f"--devices {k}: this machine has {len(devs)} "
+                          f"{devs[0].platform.upper()} device(s)")
+    return devs[:k]
+
+
+def _last_axis_spec(a):
+    return P(*([None] * (np.ndim(a) - 1)), AXIS)
+
+
+def make_evaluator(cfg: Config, example: S.Scenarios, devices) -> Callable:
+    """Compiled ``(cfg, scenarios) -> Metrics`` for batches shaped like ``example`` (its size must
+    be a multiple of ``len(devices)``), sharded over ``devices``."""
+    mesh = Mesh(np.array(devices), (AXIS,))
+
+    def local(c, sc):
+        return rollout(S.apply(c, sc), store=False).metrics
+
+    out_specs = Metrics(*(P(None, AXIS) if f not in ("diverged", "t_div") else P(AXIS)
+                          for f in Metrics._fields))
+    fn = jax.shard_map(local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)),
+                       out_specs=out_specs)
+    shard = NamedSharding(mesh, P())
+    return jax.jit(fn, in_shardings=(shard, jax.tree.map(lambda a: NamedSharding(
+        mesh, _last_axis_spec(a)), example)))
+
+
+def bytes_per_scenario(cfg: Config, example: S.Scenarios) -> int:
+    """Estimated device memory one scenario needs in a metrics-only rollout: its carry, config and
+    scenario leaves, times a margin of 8 for the step's temporaries."""
+    one = S.take(example, slice(0, 1))
+    carry = jax.eval_shape(lambda c, s: init_carry(S.apply(c, s)), cfg, one)
+    cfg_b = jax.eval_shape(lambda c, s: S.apply(c, s), cfg, one)
+    size = lambda t: sum(math.prod(a.shape) * a.dtype.itemsize for a in jax.tree.leaves(t))  # noqa: E731
+    return 8 * (size(carry) + size(cfg_b) + size(one))
+
+
+def chunk_size(n: int, ndev: int, per_scenario: int, budget: int, cap: int = 8192) -> int:
+    """Scenarios per chunk: as many as ``budget`` bytes hold, at most ``cap`` and ``n`` rounded up,
+    a multiple of the device count."""
+    fits = budget // per_scenario
+    if fits < ndev:
+        raise ConfigError(f"memory budget of {budget} bytes is too small: one scenario needs about "
+                          f"{per_scenario} bytes on each of {ndev} device(s)")
+    c = min(fits, cap, math.ceil(n / ndev) * ndev)
+    return max(ndev, (c // ndev) * ndev)
+
+
+class Progress(NamedTuple):
+    done: int
+    total: int
+    elapsed: float
+
+
+def evaluate(cfg: Config, spec: dict, *, n: int, seed: int = 0, split: str = "test",
+             devices=None, chunk: int | None = None, memory_budget: int = 2 << 30,
+             done: dict | None = None, on_chunk: Callable | None = None,
+             progress: Callable | None = None) -> tuple[S.Scenarios, Metrics]:
+    """Evaluate ``n`` scenarios of ``split`` drawn from ``spec`` with ``seed``.
+
+    Args:
+        devices: list of devices to shard over (default all).
+        chunk: scenarios per chunk (default from ``memory_budget``).
+        done: chunks already computed, ``{chunk_number: Metrics}`` (numpy), which are not re-run.
+        on_chunk: called as ``on_chunk(i, metrics)`` after each newly finished chunk (numpy).
+        progress: called with a :class:`Progress` after each chunk.
+
+    Returns:
+        All scenarios and their metrics (numpy, trailing axis ``n``), in scenario order.
+    """
+    if n < 1:
+        raise ConfigError(f"--scenarios must be positive, got {n}")
+    devices = devices or jax.devices()
+    key = S.split_key(seed, split)
+    scen = S.sample(key, spec, n)
+    probe = S.take(scen, slice(0, 1))
+    if chunk is None:
+        chunk = chunk_size(n, len(devices), bytes_per_scenario(cfg, probe), memory_budget)
+    elif chunk < 1 or chunk % len(devices):
+        raise ConfigError(f"chunk {chunk} must be a positive multiple of the {len(devices)} device(s)")
+    n_chunks = math.ceil(n / chunk)
+    padded = S.sample(key, spec, n_chunks * chunk) if n_chunks * chunk > n else scen
+    run = make_evaluator(cfg, S.take(padded, slice(0, chunk)), devices)
+    done = dict(done or {})
+    t0 = time.perf_counter()
+    for i in range(n_chunks):
+        if i not in done:
+            sc = S.take(padded, slice(i * chunk, (i + 1) * chunk))
+            met = jax.tree.map(np.asarray, run(cfg, sc))
+            done[i] = met
+            if on_chunk is not None:
+                on_chunk(i, met)
+        if progress is not None:
+            progress(Progress(min((i + 1) * chunk, n), n, time.perf_counter() - t0))
+    merged = Metrics(*(np.concatenate([getattr(done[i], f) for i in range(n_chunks)], axis=-1)[..., :n]
+                       for f in Metrics._fields))
+    return scen, merged

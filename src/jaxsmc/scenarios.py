@@ -1,0 +1,282 @@
+r"""Disturbance scenarios as data, sampled from a PRNG key.
+
+A scenario spec (TOML) turns families on by naming their tables; each table's keys override the
+family defaults in :data:`FAMILIES` (ranges are ``[min, max]``, drawn uniformly). Families combine:
+the disturbances of all enabled families add up and **replace** the preset's disturbance; ``model``,
+``initial`` and ``noise`` change the plant, the initial state and what the controller sees.
+
+=========== ====================================================================================
+family      what it draws (per scenario)
+=========== ====================================================================================
+``paper``   :math:`d_i = A\sin(\omega t)` on all six channels, :math:`A \in` ``amplitude``
+``sines``   per channel K sinusoids, frequencies in ``freq`` (rad/s), random phases; amplitudes
+            scaled so that :math:`|d_i| \le D` and :math:`|\dot d_i| \le \xi` (Assumption 2) with
+            D in ``D`` and ξ in ``xi`` drawn per scenario; the bounds reached are reported
+``gusts``   Dryden-style coloured noise on x, y, z (:class:`~jaxsmc.disturbances.Gust`): intensity
+            σ in ``sigma`` (m/s²) per axis, correlation time L/V with L in ``length_scale`` (m),
+            V = ``airspeed`` (m/s)
+``steps``   ``J`` steps per channel at times in ``time`` (s), sizes in ``size`` (breaks Assumption 2)
+``model``   true plant mass, inertias and drags scaled by 1 + δ, δ in ``mass``, ``inertia``,
+            ``drag``; the controller keeps the nominal model (model mismatch)
+``initial`` offsets added to the preset's initial state: ``position`` (m), ``velocity`` (m/s),
+            ``angle`` (rad), ``rate`` (rad/s)
+``noise``   Gaussian measurement noise, standard deviations ``position``, ``velocity``,
+            ``angle``, ``rate``
+=========== ====================================================================================
+
+Determinism: scenario ``i`` of a split is drawn from ``fold_in(split_key, i)`` with threefry, so it
+is the same whatever the batch size, chunking or device count, on any machine; named splits
+``train``, ``val`` and ``test`` fold different constants into the seed's key, giving disjoint,
+independent streams.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import disturbances as D
+from ._pytree import pytree_dataclass
+from .config import Config, ConfigError
+
+# Defaults and the allowed range of each key: (default, lo, hi). A range key's default is [min, max].
+FAMILIES: dict[str, dict[str, tuple]] = {
+    "paper": {"amplitude": ([0.5, 2.0], 0.0, 1e3), "omega": (1.0, 0.0, 1e3)},
+    "sines": {"K": (3, 1, 16), "D": ([0.2, 1.5], 0.0, 1e3), "xi": ([0.5, 3.0], 0.0, 1e4),
+              "freq": ([0.2, 6.0], 0.0, 1e3)},
+    "gusts": {"sigma": ([0.0, 1.0], 0.0, 1e2), "length_scale": ([30.0, 200.0], 1e-3, 1e5),
+              "airspeed": (10.0, 1e-3, 1e3)},
+    "steps": {"J": (2, 1, 16), "size": ([-1.0, 1.0], -1e3, 1e3), "time": ([1.0, 15.0], 0.0, 1e6)},
+    "model": {"mass": ([-0.2, 0.2], -0.9, 10.0), "inertia": ([-0.2, 0.2], -0.9, 10.0),
+              "drag": ([-0.5, 0.5], -1.0, 10.0)},
+    "initial": {"position": ([-0.5, 0.5], -1e3, 1e3), "velocity": ([-0.2, 0.2], -1e3, 1e3),
+                "angle": ([-0.2, 0.2], -1.5, 1.5), "rate": ([-0.2, 0.2], -1e2, 1e2)},
+    "noise": {"position": (0.005, 0.0, 1e2), "velocity": (0.01, 0.0, 1e2),
+              "angle": (0.002, 0.0, 10.0), "rate": (0.01, 0.0, 1e2)},
+}
+FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
+SPLITS = {"train": 1, "val": 2, "test": 3}
+
+
+def validate_spec(spec: dict) -> dict:
+    """Fill defaults and check a spec: known families and keys, numbers in range, ``min <= max``."""
+    if not isinstance(spec, dict) or not spec:
+        raise ConfigError("scenario spec: expected at least one family table "
+                          f"({', '.join(FAMILIES)})")
+    out = {}
+    for fam, table in spec.items():
+        if fam not in FAMILIES:
+            raise ConfigError(f"unknown scenario family {fam!r}; known: {', '.join(FAMILIES)}")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{fam}: expected a table")
+        fields = FAMILIES[fam]
+        for key in table:
+            if key not in fields:
+                raise ConfigError(f"unknown key {fam}.{key!r}; known keys: {', '.join(fields)}")
+        out[fam] = {}
+        for key, (default, lo, hi) in fields.items():
+            v = table.get(key, default)
+            name = f"{fam}.{key}"
+            if isinstance(default, list):
+                if (not isinstance(v, list) or len(v) != 2
+                        or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)):
+                    raise ConfigError(f"{name}: expected a range [min, max], got {v!r}")
+                v = [float(a) for a in v]
+                if not all(np.isfinite(v)):
+                    raise ConfigError(f"{name}: must be finite, got {v}")
+                if v[0] > v[1]:
+                    raise ConfigError(f"{name}: min {v[0]:g} > max {v[1]:g}")
+                if v[0] < lo or v[1] > hi:
+                    raise ConfigError(f"{name}: range {v} outside the allowed [{lo:g}, {hi:g}]")
+            elif isinstance(default, int):
+                if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                    raise ConfigError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
+            else:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
+                        or not lo <= v <= hi:
+                    raise ConfigError(f"{name}: expected a number in [{lo:g}, {hi:g}], got {v!r}")
+                v = float(v)
+            out[fam][key] = v
+    return out
+
+
+def family_names() -> list[str]:
+    d = resources.files("jaxsmc").joinpath("presets", "scenarios")
+    return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
+
+
+def load_spec(name_or_path: str) -> dict:
+    """A packaged spec by name (``mixed``, ``paper``, ``sines``, ...) or a TOML file, validated."""
+    if name_or_path.endswith(".toml") or Path(name_or_path).exists():
+        try:
+            raw = tomllib.loads(Path(name_or_path).read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"scenario file {name_or_path!r} does not exist") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"scenario file {name_or_path!r} is not valid TOML: {err}") from None
+    else:
+        names = family_names()
+        if name_or_path not in names:
+            raise ConfigError(f"unknown scenario family {name_or_path!r}; packaged: {', '.join(names)}"
+                              " (or give a .toml file)")
+        raw = tomllib.loads(resources.files("jaxsmc").joinpath(
+            "presets", "scenarios", f"{name_or_path}.toml").read_text())
+    return validate_spec(raw)
+
+
+@pytree_dataclass
+class Scenarios:
+    """A batch of scenarios; array leaves have a trailing batch axis. Families that are off are None.
+
+    index: position in its split, ``(B,)`` int32; seed: per-scenario uint32 seed of its noise streams.
+    """
+
+    index: jax.Array
+    seed: jax.Array
+    paper: Any = None          # dict(amplitude (B,))
+    sines: Any = None          # dict(amp, freq, phase (6,K,B), D (6,B), xi (6,B))
+    gusts: Any = None          # dict(sigma (3,B), tau (B,), length_scale (B,))
+    steps: Any = None          # dict(time, size (6,J,B))
+    model: Any = None          # dict(mass (B,), inertia (3,B), drag (6,B)) relative perturbations
+    initial: Any = None        # dict(offset (12,B))
+    noise: Any = None          # dict(std (12,B))
+
+    @property
+    def n(self) -> int:
+        return int(self.index.shape[-1])
+
+
+def _u(key, lo_hi, shape=()):
+    lo, hi = lo_hi
+    return jax.random.uniform(key, shape, jnp.float32, lo, hi)
+
+
+def _draw_one(key, spec: dict) -> dict:
+    """One scenario's parameters (no batch axis)."""
+    k = lambda fam, i=0: jax.random.fold_in(jax.random.fold_in(key, FAMILY_IDS[fam]), i)  # noqa: E731
+    out = {"seed": jax.random.bits(jax.random.fold_in(key, 0), (), jnp.uint32)}
+    if "paper" in spec:
+        out["paper"] = {"amplitude": _u(k("paper"), spec["paper"]["amplitude"])}
+    if "sines" in spec:
+        s = spec["sines"]
+        K = s["K"]
+        raw = _u(k("sines", 0), (0.05, 1.0), (6, K))
+        freq = _u(k("sines", 1), s["freq"], (6, K))
+        phase = _u(k("sines", 2), (0.0, 2 * np.pi), (6, K))
+        Dm = _u(k("sines", 3), s["D"], (6, 1))
+        xim = _u(k("sines", 4), s["xi"], (6, 1))
+        amp = raw * Dm / jnp.sum(raw, axis=1, keepdims=True)          # sum |a| = D
+        slope = jnp.sum(amp * freq, axis=1, keepdims=True)
+        amp = amp * jnp.minimum(1.0, xim / jnp.maximum(slope, 1e-30))  # sum |a| w <= xi
+        out["sines"] = {"amp": amp, "freq": freq, "phase": phase,
+                        "D": jnp.sum(amp, axis=1), "xi": jnp.sum(amp * freq, axis=1)}
+    if "gusts" in spec:
+        g = spec["gusts"]
+        L = _u(k("gusts", 1), g["length_scale"])
+        out["gusts"] = {"sigma": _u(k("gusts", 0), g["sigma"], (3,)), "length_scale": L,
+                        "tau": L / g["airspeed"]}
+    if "steps" in spec:
+        s = spec["steps"]
+        out["steps"] = {"time": _u(k("steps", 0), s["time"], (6, s["J"])),
+                        "size": _u(k("steps", 1), s["size"], (6, s["J"]))}
+    if "model" in spec:
+        m = spec["model"]
+        out["model"] = {"mass": _u(k("model", 0), m["mass"]), "inertia": _u(k("model", 1), m["inertia"], (3,)),
+                        "drag": _u(k("model", 2), m["drag"], (6,))}
+    if "initial" in spec:
+        i = spec["initial"]
+        parts = [_u(k("initial", j), i[name], (3,))
+                 for j, name in enumerate(("position", "velocity", "angle", "rate"))]
+        # state order (x, xdot, y, ydot, z, zdot, phi, phidot, ...): interleave value and rate
+        out["initial"] = {"offset": jnp.stack([parts[0], parts[1], parts[2], parts[3]], 0)
+                          .reshape(2, 2, 3).transpose(0, 2, 1).reshape(12)}
+    if "noise" in spec:
+        n = spec["noise"]
+        out["noise"] = {"std": jnp.asarray([n["position"], n["velocity"]] * 3
+                                           + [n["angle"], n["rate"]] * 3, jnp.float32)}
+    return out
+
+
+def split_key(seed: int, split: str):
+    """The root key of a named split: disjoint, independent streams for train, val and test."""
+    if split not in SPLITS:
+        raise ConfigError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    return jax.random.fold_in(jax.random.key(seed), SPLITS[split])
+
+
+def sample(key, spec: dict, n: int, start: int = 0) -> Scenarios:
+    """Scenarios ``start … start+n-1`` of the stream ``key`` (see :func:`split_key`)."""
+    if n < 1:
+        raise ConfigError(f"scenario count must be positive, got {n}")
+    idx = jnp.arange(start, start + n, dtype=jnp.int32)
+    draws = jax.jit(jax.vmap(lambda i: _draw_one(jax.random.fold_in(key, i), spec)))(idx)
+    last = lambda a: jnp.moveaxis(a, 0, -1)  # noqa: E731  (batch becomes the minor axis)
+    draws = jax.tree.map(last, draws)
+    return Scenarios(index=idx, seed=draws.pop("seed"), **draws)
+
+
+def apply(cfg: Config, sc: Scenarios) -> Config:
+    """The batched config of ``sc`` on top of the unbatched ``cfg``: every leaf of ``cfg`` gets a
+    trailing unit axis (shared), scenario leaves have the batch axis; the enabled families'
+    disturbances replace ``cfg.disturbance``."""
+    dtype = cfg.x0.dtype
+    cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    base = jax.tree.map(lambda a: jnp.asarray(a)[..., None], cfg)
+    B = sc.index.shape[-1]
+    parts = []
+    if sc.paper is not None:
+        parts.append(D.Sine(cast(sc.paper["amplitude"]), base.disturbance.omega
+                            if isinstance(base.disturbance, D.Sine) else cast(1.0)))
+    if sc.sines is not None:
+        parts.append(D.Sines(cast(sc.sines["amp"]), cast(sc.sines["freq"]), cast(sc.sines["phase"])))
+    if sc.gusts is not None:
+        parts.append(D.Gust(cast(sc.gusts["sigma"]), cast(sc.gusts["tau"]), sc.seed))
+    if sc.steps is not None:
+        parts.append(D.Steps(cast(sc.steps["time"]), cast(sc.steps["size"])))
+    dist = parts[0] if len(parts) == 1 else D.Sum(tuple(parts)) if parts else D.Sine(
+        jnp.zeros((1,), dtype), jnp.ones((1,), dtype))
+    x0 = jnp.broadcast_to(base.x0, (12, B))
+    if sc.initial is not None:
+        x0 = x0 + cast(sc.initial["offset"])
+    plant, nominal = base.plant, None
+    if sc.model is not None:
+        m, J, K = (cast(sc.model[k]) for k in ("mass", "inertia", "drag"))
+        plant = dataclasses.replace(plant, m=plant.m * (1 + m), Jx=plant.Jx * (1 + J[0]),
+                                    Jy=plant.Jy * (1 + J[1]), Jz=plant.Jz * (1 + J[2]),
+                                    K=plant.K * (1 + K))
+        nominal = base.plant
+    noise = None if sc.noise is None else D.MeasurementNoise(cast(sc.noise["std"]), sc.seed)
+    return dataclasses.replace(base, x0=x0, disturbance=dist, plant=plant, nominal=nominal,
+                               noise=noise)
+
+
+def take(sc: Scenarios, sl) -> Scenarios:
+    """Scenarios ``sl`` (a slice or index array) of a batch."""
+    return jax.tree.map(lambda a: a[..., sl], sc)
+
+
+def table(sc: Scenarios) -> dict[str, np.ndarray]:
+    """Flat per-scenario columns of the drawn family parameters, for CSV and npz."""
+    cols = {"index": np.asarray(sc.index), "seed": np.asarray(sc.seed)}
+    for fam in FAMILIES:
+        d = getattr(sc, fam)
+        if d is None:
+            continue
+        for key, a in d.items():
+            a = np.asarray(a)
+            if a.ndim == 1:
+                cols[f"{fam}.{key}"] = a
+            else:
+                flat = a.reshape(-1, a.shape[-1])
+                for j, row in enumerate(flat):
+                    cols[f"{fam}.{key}[{j}]"] = row
+    return cols
+
+
