@@ -71,3 +71,26 @@ def test_reference_derivatives_are_exact():
                                        height=jnp.float64(1.0), psi=jnp.float64(0.0))
     _, dr8, ddr8 = jaxsmc.references.evaluate(f8, t)
     np.testing.assert_allclose(ddr8[:2], [-np.sin(1.3), -2 * np.sin(2.6)], rtol=1e-13)
+
+
+def test_sincos_matches_libm():
+    from jaxsmc._math import sincos
+
+    for dtype, tol in ((np.float64, 2.5e-16), (np.float32, 1.2e-7)):
+        x = np.concatenate([np.linspace(-30, 30, 100001), np.linspace(-4e4, 4e4, 50001)]).astype(dtype)
+        s, c = jax.jit(sincos)(jnp.asarray(x))
+        assert s.dtype == dtype
+        np.testing.assert_allclose(np.asarray(s), np.sin(x.astype(np.float64)), rtol=0, atol=tol)
+        np.testing.assert_allclose(np.asarray(c), np.cos(x.astype(np.float64)), rtol=0, atol=tol)
+
+
+def test_counter_noise_is_standard_normal_and_position_free():
+    from jaxsmc import noise
+
+    seeds = jnp.arange(5000, dtype=jnp.uint32)
+    z = np.asarray(noise.normal(seeds, 17, 12, jnp.float64))
+    assert abs(z.mean()) < 0.01 and abs(z.std() - 1) < 0.01
+    part = np.asarray(noise.normal(seeds[100:110], 17, 12, jnp.float64))
+    np.testing.assert_array_equal(part, z[:, 100:110])
+    other = np.asarray(noise.normal(seeds, 18, 12, jnp.float64))
+    assert abs(np.corrcoef(z.ravel(), other.ravel())[0, 1]) < 0.02

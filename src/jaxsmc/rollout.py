@@ -155,7 +155,7 @@ def init_carry(cfg: Config) -> Carry:
 
 
 def segment_length(n: int) -> int:
-    """The divisor of ``n`` closest to :math:`\sqrt n`: the default checkpoint segment."""
+    r"""The divisor of ``n`` closest to :math:`\sqrt n`: the default checkpoint segment."""
     divs = [d for d in range(1, n + 1) if n % d == 0]
     return min(divs, key=lambda d: (abs(d - math.sqrt(n)), d))
 

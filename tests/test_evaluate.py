@@ -1,0 +1,153 @@
+"""Batch evaluation: sharded = unsharded, chunked = unchunked, divergence accounting, CLI."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+import jaxsmc
+from jaxsmc import evaluate as E
+from jaxsmc import scenarios as S
+from jaxsmc import summary as SM
+from jaxsmc.metrics import Metrics
+
+
+def _cfg(T=0.5, surface=None):
+    return jaxsmc.build(jaxsmc.load("paper", overrides=[f"sim.T={T}"], surface=surface), np.float64)
+
+
+def test_two_devices_exist():
+    assert len(jax.devices()) >= 2
+
+
+def _same(a: Metrics, b: Metrics, rtol=1e-9):
+    for f in Metrics._fields:
+        np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), rtol=rtol,
+                                   atol=1e-12, err_msg=f)
+
+
+def test_sharded_equals_unsharded_and_chunked_equals_unchunked():
+    cfg, spec = _cfg(), S.load_spec("mixed")
+    _, one = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:1], chunk=24)
+    _, two = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:2], chunk=24)
+    _, chunked = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:2], chunk=8)
+    _, ragged = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:2], chunk=10)  # padded last chunk
+    _same(one, two)
+    _same(one, chunked)
+    _same(one, ragged)
+    sc = S.sample(S.split_key(0, "test"), spec, 24)
+    _close(SM.summarize(one, np.asarray(sc.index), np.asarray(sc.seed)),
+           SM.summarize(chunked, np.asarray(sc.index), np.asarray(sc.seed)))
+
+
+def _close(a, b):
+    """Nested summaries equal, floats to 1e-9 relative (chunk sizes change XLA's vector code)."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _close(a[k], b[k])
+    elif isinstance(a, list):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _close(x, y)
+    elif isinstance(a, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-15)
+    else:
+        assert a == b
+
+
+def test_batched_scenarios_equal_one_by_one_rollouts():
+    cfg, spec = _cfg(), S.load_spec("mixed")
+    sc, met = E.evaluate(cfg, spec, n=6, devices=jax.devices()[:2], chunk=6)
+    f = jax.jit(lambda c, s: jaxsmc.rollout(S.apply(c, s), store=False).metrics)
+    for i in (0, 5):
+        mi = f(cfg, S.take(sc, slice(i, i + 1)))
+        for name in Metrics._fields:
+            np.testing.assert_allclose(np.asarray(getattr(mi, name))[..., 0],
+                                       np.asarray(getattr(met, name))[..., i], rtol=1e-9, atol=1e-12)
+
+
+def test_divergence_is_counted_and_excluded():
+    """Offsets on the preset's already large initial attitude make some ITSMC scenarios diverge:
+    they are counted, listed and enter no statistic."""
+    cfg = _cfg(T=1.0)
+    spec = S.validate_spec({"paper": {}, "initial": {}})
+    sc, met = E.evaluate(cfg, spec, n=32, devices=jax.devices()[:2], chunk=32)
+    div = np.asarray(met.diverged)
+    assert 0 < div.sum() < div.size
+    s = SM.summarize(met, np.asarray(sc.index), np.asarray(sc.seed))
+    assert s["n_diverged"] == int(div.sum()) and s["failure_rate"] == pytest.approx(div.mean())
+    assert [d["index"] for d in s["diverged"]] == np.flatnonzero(div).tolist()
+    assert all(0 < d["t_div"] < 1.0 for d in s["diverged"])
+    ok = ~div
+    rmse_x = np.asarray(met.rmse)[0][ok]
+    assert s["metrics"]["rmse.x"]["mean"] == pytest.approx(float(np.mean(rmse_x)))
+    assert s["metrics"]["rmse.x"]["n"] == int(ok.sum())
+    for st in s["metrics"].values():
+        assert st["mean"] is None or np.isfinite(st["mean"])
+
+
+def test_memory_budget_and_chunk_rules():
+    with pytest.raises(jaxsmc.ConfigError, match="too small"):
+        E.chunk_size(100, 2, per_scenario=10_000, budget=15_000)
+    assert E.chunk_size(100, 2, 1000, 1 << 30) == 100
+    assert E.chunk_size(101, 2, 1000, 1 << 30) == 102
+    assert E.chunk_size(10_000, 2, 1000, 20_001) == 20
+    with pytest.raises(jaxsmc.ConfigError, match="this machine has"):
+        E.select_devices(len(jax.devices()) + 1)
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "jaxsmc.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_evaluate_resume_and_replay(tmp_path):
+    out = tmp_path / "ev"
+    args = ["evaluate", "--scenarios", "12", "--family", "mixed", "--set", "sim.T=0.3", "--chunk", "4",
+            "--replays", "1", "--out", str(out)]
+    p = _cli(*args)
+    assert p.returncode == 0, p.stderr
+    for f in ("results.npz", "results.csv", "summary.json", "summary.md", "fig_ecdf.png",
+              "fig_failures.png", "fig_worst_replays.png", "manifest.json"):
+        assert (out / f).exists(), f
+    assert len(list((out / "chunks").glob("chunk_*.npz"))) == 3
+    first = json.loads((out / "summary.json").read_text())
+    # an interrupted run leaves finished chunks: drop one and run again; the rest are reused
+    (out / "chunks" / "chunk_00001.npz").unlink()
+    p = _cli(*args)
+    assert p.returncode == 0 and "resuming: 2 chunk(s)" in p.stdout, p.stdout + p.stderr
+    assert json.loads((out / "summary.json").read_text()) == first
+    # a different config in the same directory is refused
+    p = _cli(*args[:-2], "--set", "sim.T=0.2", "--out", str(out))
+    assert p.returncode == 2 and "another configuration" in p.stderr
+    p = _cli("replay", str(out), "--scenario", "3")
+    assert p.returncode == 0, p.stderr
+    z = np.load(out / "replay_3" / "trajectory.npz")
+    assert z["x"].shape == (300, 12)
+    rep = json.loads((out / "replay_3" / "metrics.json").read_text())
+    res = np.load(out / "results.npz")
+    assert rep["errors"]["x"]["rmse"] == pytest.approx(float(res["rmse.x"][3]), rel=1e-4)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--scenarios", "0"], "--scenarios must be positive"),
+    (["--scenarios", "4", "--family", "wind"], "unknown scenario family 'wind'"),
+    (["--scenarios", "4", "--devices", "99"], "--devices 99: this machine has"),
+    (["--scenarios", "4", "--memory-budget", "10"], "memory budget of 10 bytes is too small"),
+])
+def test_cli_evaluate_bad_input(tmp_path, args, needle):
+    p = _cli("evaluate", *args, "--out", str(tmp_path / "x"))
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], p.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_range_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[paper]\namplitude = [3.0, 1.0]\n")
+    p = _cli("evaluate", "--scenarios", "4", "--family", str(f), "--out", str(tmp_path / "x"))
+    assert p.returncode == 2 and "paper.amplitude: min 3 > max 1" in p.stderr

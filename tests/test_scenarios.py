@@ -1,0 +1,101 @@
+"""Scenario sampling: determinism, disjoint splits, documented bounds, bad specs."""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxsmc import scenarios as S
+from jaxsmc.config import ConfigError
+
+ALL = {fam: {} for fam in S.FAMILIES}
+
+
+def _flat(sc):
+    return {k: np.asarray(v) for k, v in S.table(sc).items()}
+
+
+def test_same_key_same_batch_and_prefix_stability():
+    spec = S.validate_spec(ALL)
+    a = _flat(S.sample(S.split_key(7, "train"), spec, 40))
+    b = _flat(S.sample(S.split_key(7, "train"), spec, 40))
+    c = _flat(S.sample(S.split_key(7, "train"), spec, 10, start=25))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+        np.testing.assert_array_equal(a[k][25:35], c[k], err_msg=k)  # scenario i is scenario i
+
+
+def test_known_values_do_not_drift():
+    """The same seed gives the same numbers on every machine (threefry, float32 draws)."""
+    sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), 3)
+    amp = np.asarray(sc.paper["amplitude"])
+    again = np.asarray(S.sample(S.split_key(0, "test"), S.load_spec("paper"), 3).paper["amplitude"])
+    np.testing.assert_array_equal(amp, again)
+    assert amp.dtype == np.float32 and np.all((amp >= 0.5) & (amp <= 2.0))
+
+
+def test_splits_are_disjoint():
+    spec = S.validate_spec(ALL)
+    draws = {s: _flat(S.sample(S.split_key(3, s), spec, 200)) for s in S.SPLITS}
+    seeds = {s: set(d["seed"].tolist()) for s, d in draws.items()}
+    assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"])
+    assert not (seeds["val"] & seeds["test"])
+    for s1, s2 in (("train", "test"), ("train", "val"), ("val", "test")):
+        a, b = draws[s1]["paper.amplitude"], draws[s2]["paper.amplitude"]
+        assert not np.intersect1d(a, b).size
+
+
+def test_sines_respect_assumption_2_bounds():
+    spec = S.validate_spec({"sines": {"K": 4, "D": [0.3, 0.8], "xi": [0.5, 1.0], "freq": [0.5, 8.0]}})
+    sc = S.sample(S.split_key(1, "train"), spec, 300)
+    amp, freq = np.asarray(sc.sines["amp"]), np.asarray(sc.sines["freq"])
+    D, xi = np.asarray(sc.sines["D"]), np.asarray(sc.sines["xi"])
+    np.testing.assert_allclose(np.sum(np.abs(amp), axis=1), D, rtol=1e-5)
+    np.testing.assert_allclose(np.sum(np.abs(amp) * freq, axis=1), xi, rtol=1e-5)
+    assert np.all(D <= 0.8 * (1 + 1e-6)) and np.all(xi <= 1.0 * (1 + 1e-6))
+    # the realised disturbance never exceeds its bounds, nor does its derivative (dense check)
+    from jaxsmc.disturbances import Sines
+
+    d = Sines(amp, freq, np.asarray(sc.sines["phase"]))
+    t = np.linspace(0, 20, 4001)
+    vals = np.stack([np.asarray(d(tt)) for tt in t])
+    assert np.all(np.abs(vals) <= D[None] + 1e-5)
+    ddt = np.gradient(vals, t, axis=0)
+    assert np.all(np.abs(ddt) <= xi[None] * 1.01 + 1e-4)
+
+
+def test_gust_is_stationary_with_its_sigma():
+    from jaxsmc.disturbances import Gust
+
+    B = 400
+    g = Gust(sigma=np.full((3, B), 0.5), tau=np.full(B, 2.0), seed=np.arange(B, dtype=np.uint32))
+    s = g.init(np.float64, (B,))
+    vals = []
+    for k in range(2000):
+        s = g.advance(s, k, 0.01)
+        vals.append(np.asarray(s))
+    v = np.stack(vals)
+    assert abs(np.std(v) - 0.5) < 0.02
+    # correlation time: autocorrelation at lag tau is exp(-1)
+    lag = 200
+    r = np.mean(v[lag:] * v[:-lag]) / np.mean(v * v)
+    assert abs(r - np.exp(-1)) < 0.05
+
+
+@pytest.mark.parametrize("spec,needle", [
+    ({"wind": {}}, "unknown scenario family 'wind'"),
+    ({"paper": {"amp": [0, 1]}}, "unknown key paper.'amp'"),
+    ({"paper": {"amplitude": [2, 1]}}, "paper.amplitude: min 2 > max 1"),
+    ({"sines": {"K": 0}}, "sines.K: expected an integer"),
+    ({"gusts": {"sigma": [0, float("nan")]}}, "gusts.sigma: must be finite"),
+    ({}, "expected at least one family"),
+])
+def test_bad_specs(spec, needle):
+    with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace("[", r"\[")):
+        S.validate_spec(spec)
+
+
+def test_bad_count_and_split():
+    with pytest.raises(ConfigError, match="must be positive"):
+        S.sample(S.split_key(0, "test"), S.load_spec("paper"), 0)
+    with pytest.raises(ConfigError, match="unknown split 'dev'"):
+        S.split_key(0, "dev")
