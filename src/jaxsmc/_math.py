@@ -8,6 +8,7 @@ never become NaN because a sliding variable hit exactly zero.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
@@ -66,8 +67,10 @@ def _horner(z, coeffs):
     return acc
 
 
+@jax.custom_jvp
 def sincos(x):
-    r""":math:`(\sin x, \cos x)` for float32 or float64 ``x``, vectorisable by XLA."""
+    r""":math:`(\sin x, \cos x)` for float32 or float64 ``x``, vectorisable by XLA. Its derivative
+    is the exact :math:`(\cos x, -\sin x)`, from the same values (not the polynomial's)."""
     x = jnp.asarray(x)
     k = _F64 if x.dtype == jnp.float64 else _F32
     n = jnp.floor(x * (2.0 / jnp.pi) + 0.5)
@@ -79,3 +82,10 @@ def sincos(x):
     odd = (q & 1) == 1
     s, c = jnp.where(odd, c, s), jnp.where(odd, s, c)
     return jnp.where((q & 2) == 2, -s, s), jnp.where(((q + 1) & 2) == 2, -c, c)
+
+
+@sincos.defjvp
+def _sincos_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    s, c = sincos(x)
+    return (s, c), (c * dx, -s * dx)

@@ -244,6 +244,47 @@ def cmd_replay(args):
     _say(paths, t0)
 
 
+def _int_list(text):
+    try:
+        vals = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not vals or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"batch sizes must be positive, got {text!r}")
+    return vals
+
+
+def _choice_list(choices):
+    def parse(text):
+        vals = text.split(",")
+        bad = [v for v in vals if v not in choices]
+        if bad:
+            raise argparse.ArgumentTypeError(f"{bad[0]!r} is not one of {', '.join(choices)}")
+        return vals
+
+    return parse
+
+
+def cmd_bench(args):
+    from . import bench
+    from .evaluate import select_devices
+
+    if not args.overrides or not any(o.startswith("sim.T=") for o in args.overrides):
+        args.overrides = [*args.overrides, f"sim.T={args.horizon}"]
+    raw = _raw(args)
+    devices = select_devices(args.devices)
+    log = (lambda r: None) if args.json else (lambda r: sys.stderr.write(
+        f"  {r['dtype']} batch {r['batch']} {r['mode']}: {r['rate']:.3g} scenario-steps/s\n"))
+    rows = bench.run(raw, args.batches, args.dtypes, args.modes, devices, repeats=args.repeats, log=log)
+    if args.json:
+        print(bench.to_json(rows))
+    else:
+        T, surf = raw["sim"]["T"], raw["controller"]["surface"]
+        print(f"paper closed loop ({surf}, RK4, dt {raw['sim']['dt']:g} s, horizon {T:g} s), "
+              f"{devices[0].platform} x{len(devices)}")
+        print(bench.table(rows))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxsmc", description="Sliding-mode quadrotor simulator and gain tuner.",
                      formatter_class=_Fmt)
@@ -290,6 +331,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="call jax.distributed.initialize() first (multi-host runs)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("bench", parents=[common], formatter_class=_Fmt,
+                       help="throughput of the paper closed loop, forward and gradient",
+                       description="Time the full paper closed loop on batches of paper-family "
+                       "scenarios: scenario-steps per second, forward and forward + reverse-mode "
+                       "gradient (nested checkpointing), compile time apart, peak memory, devices.")
+    p.add_argument("--batches", type=_int_list, default=[1, 64, 1024, 4096, 16384],
+                   help="comma-separated batch sizes")
+    p.add_argument("--dtypes", type=_choice_list(["float32", "float64"]),
+                   default=["float32", "float64"], help="comma-separated precisions")
+    p.add_argument("--modes", type=_choice_list(["forward", "grad"]), default=["forward", "grad"],
+                   help="comma-separated modes")
+    p.add_argument("--horizon", type=float, default=2.0,
+                   help="simulated seconds per scenario (sim.T), unless --set sim.T=... is given")
+    p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
+    p.add_argument("--repeats", type=int, default=2, help="timed runs per case (best is kept)")
+    p.add_argument("--json", action="store_true", help="print JSON rows instead of the table")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("replay", formatter_class=_Fmt,
                        help="re-run one scenario of an evaluation with its full trajectory")

@@ -78,8 +78,10 @@ class ControlInfo(NamedTuple):
     att_cmd: jax.Array
 
 
-def _st_channels(st: STState, lo: int, hi: int) -> STState:
-    return STState(st.v[lo:hi], st.zeta1[lo:hi])
+def _st_split(st: STState) -> tuple[STState, STState]:
+    """Switching-law memory of the position and of the attitude channels."""
+    (vp, va), (zp, za) = jnp.split(st.v, [3]), jnp.split(st.zeta1, [3])
+    return STState(vp, zp), STState(va, za)
 
 
 def _like(a, x):
@@ -94,15 +96,18 @@ def _cat(*parts):
 
 
 def _reference(ref, t, x):
-    return tuple(_like(a, x) for a in references.evaluate(ref, t))
+    """(r, dr, ddr), each split into position ``(3, ...)`` and yaw ``(1, ...)`` parts."""
+    return tuple(tuple(jnp.split(_like(a, x), [3])) for a in references.evaluate(ref, t))
 
 
 def _pos_vel(x):
-    return jnp.stack([x[0], x[2], x[4]]), jnp.stack([x[1], x[3], x[5]])
+    r = jnp.unstack(x)  # rows by unstack: its transpose is one stack (x[i] would transpose to pads)
+    return jnp.stack([r[0], r[2], r[4]]), jnp.stack([r[1], r[3], r[5]])
 
 
 def _ang_rate(x):
-    return jnp.stack([x[6], x[8], x[10]]), jnp.stack([x[7], x[9], x[11]])
+    r = jnp.unstack(x)
+    return jnp.stack([r[6], r[8], r[10]]), jnp.stack([r[7], r[9], r[11]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,59 +126,61 @@ class Cascade:
     def _sw(self):
         return SWITCHING[self.switching]
 
-    def _position(self, x, r, dr, ddr, surf_p, st: STState, params: ControllerParams):
+    def _position(self, x, r, dr, ddr, surf_p, st_p: STState, g_p, p):
         """Position loop; returns (u_p (3,), e, de, S, dsurf)."""
-        p, g = params.plant, params.gains.channels(0, 3)
         pos, vel = _pos_vel(x)
-        e, de = pos - r[:3], vel - dr[:3]
-        S, corr, dsurf = self._surf(e, de, surf_p, g)
+        e, de = pos - r[0], vel - dr[0]
+        S, corr, dsurf = self._surf(e, de, surf_p, g_p)
         gravity = jnp.stack([0.0 * p.g, 0.0 * p.g, p.g])
-        nominal = ddr[:3] + gravity + p.c[:3] * vel
-        u = p.m * (nominal + corr + self._sw.output(S, _st_channels(st, 0, 3), g))
-        return jax.lax.optimization_barrier(u), e, de, S, dsurf
+        nominal = ddr[0] + gravity + jnp.split(p.c, [3])[0] * vel
+        u = p.m * (nominal + corr + self._sw.output(S, st_p, g_p))
+        return u, e, de, S, dsurf
 
     @staticmethod
     def _attitude_command(u, psid):
         """Eq. (3): thrust U1 and the desired roll and pitch."""
         U1 = norm(u)
         s, c = jnp.sin(psid), jnp.cos(psid)
-        phid = arcsin_clipped((u[0] * s - u[1] * c) / U1)
-        thetad = jnp.arctan((u[0] * c + u[1] * s) / u[2])
+        ux, uy, uz = jnp.unstack(u)
+        phid = arcsin_clipped((ux * s - uy * c) / U1)
+        thetad = jnp.arctan((ux * c + uy * s) / uz)
         return U1, jnp.stack([phid, thetad])
 
     def init(self, x, t, ref, params: ControllerParams) -> ControllerState:
         """Memory at time ``t`` for state ``x``: ITSMC integrals set so that S(0) = 0, v = 0,
         ζ1 = ζ1(0), command filter at the initial command with zero rate."""
         r, dr, ddr = _reference(ref, t, x)
-        g = params.gains
+        g_p, g_a = params.gains.split()
         pos, vel = _pos_vel(x)
-        surf_p = self._surf.init(pos - r[:3], vel - dr[:3], g.channels(0, 3))
-        st = self._sw.init(g)
-        u, *_ = self._position(x, r, dr, ddr, surf_p, st, params)
-        _, cmd = self._attitude_command(u, r[3])
+        surf_p = self._surf.init(pos - r[0], vel - dr[0], g_p)
+        st = self._sw.init(params.gains)
+        u, *_ = self._position(x, r, dr, ddr, surf_p, _st_split(st)[0], g_p, params.plant)
+        _, cmd = self._attitude_command(u, r[1][0])
         ang, rate = _ang_rate(x)
-        ra = _cat(cmd, r[3:4])
-        dra = _cat(jnp.zeros_like(cmd), dr[3:4])
-        surf_a = self._surf.init(ang - ra, rate - dra, g.channels(3, 6))
+        ra = _cat(cmd, r[1])
+        dra = _cat(jnp.zeros_like(cmd), dr[1])
+        surf_a = self._surf.init(ang - ra, rate - dra, g_a)
         return ControllerState(surf_p, surf_a, st, cmd, jnp.zeros_like(cmd))
 
     def step(self, cs: ControllerState, x, t, ref, params: ControllerParams, dt):
         """One sample: ``(U_k (4,), next memory, ControlInfo)``, all from values at step k."""
         r, dr, ddr = _reference(ref, t, x)
-        p, g_a = params.plant, params.gains.channels(3, 6)
-        u, e_p, de_p, S_p, dsurf_p = self._position(x, r, dr, ddr, cs.surf_p, cs.st, params)
-        U1, cmd = jax.lax.optimization_barrier(self._attitude_command(u, r[3]))
+        p = params.plant
+        g_p, g_a = params.gains.split()
+        st_p, st_a = _st_split(cs.st)
+        u, e_p, de_p, S_p, dsurf_p = self._position(x, r, dr, ddr, cs.surf_p, st_p, g_p, p)
+        U1, cmd = self._attitude_command(u, r[1][0])
 
         wn = params.wn
         filt_acc = wn * wn * (cmd - cs.filt_angle) - 2.0 * wn * cs.filt_rate
         ang, rate = _ang_rate(x)
-        ra = _cat(cs.filt_angle, r[3:4])
-        dra = _cat(cs.filt_rate, dr[3:4])
-        ddra = _cat(filt_acc, ddr[3:4])
+        ra = _cat(cs.filt_angle, r[1])
+        dra = _cat(cs.filt_rate, dr[1])
+        ddra = _cat(filt_acc, ddr[1])
         e_a, de_a = ang - ra, rate - dra
         S_a, corr_a, dsurf_a = self._surf(e_a, de_a, cs.surf_a, g_a)
-        nominal_a = ddra + p.c[3:] * rate - coupling(rate, p)
-        acc_a = nominal_a + corr_a + self._sw.output(S_a, _st_channels(cs.st, 3, 6), g_a)
+        nominal_a = ddra + jnp.split(p.c, [3])[1] * rate - coupling(rate, p)
+        acc_a = nominal_a + corr_a + self._sw.output(S_a, st_a, g_a)
         U = _cat(U1[None], acc_a / p.f)
 
         S = _cat(S_p, S_a)

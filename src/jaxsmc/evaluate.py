@@ -32,7 +32,7 @@ from jax.sharding import PartitionSpec as P
 from . import scenarios as S
 from .config import Config, ConfigError
 from .metrics import Metrics
-from .rollout import init_carry, rollout
+from .rollout import init_carry, rollout, vary_like
 
 AXIS = "scenarios"
 
@@ -70,13 +70,48 @@ def _last_axis_spec(a):
     return P(*([None] * (np.ndim(a) - 1)), AXIS)
 
 
-def make_evaluator(cfg: Config, example: S.Scenarios, devices) -> Callable:
+TILE = 512
+"""Scenarios rolled out together on one device. Larger per-device batches run as consecutive tiles
+of this size, each its own scan, so that a step's working set (about 200 rows of TILE numbers)
+stays in the core's cache: on a 2-core CPU, float32, 4096 scenarios run at 1.0e7 scenario-steps/s
+as one block of 2048 per device and at about 1.5e7 in tiles of 512 (``jaxsmc bench``)."""
+
+
+def _tile(n_local: int, tile: int) -> int:
+    """The largest divisor of ``n_local`` not above ``tile``."""
+    return max(d for d in range(1, min(tile, n_local) + 1) if n_local % d == 0)
+
+
+def _split_tiles(sc: S.Scenarios, tile: int) -> S.Scenarios:
+    """Scenarios with a leading tile axis: leaves ``(..., B)`` become ``(B // g, ..., g)``."""
+    n, g = sc.n, _tile(sc.n, tile)
+    return jax.tree.map(lambda a: jnp.moveaxis(a.reshape(a.shape[:-1] + (n // g, g)), -2, 0), sc)
+
+
+def _tiled(fn, sc: S.Scenarios, tile: int):
+    """``fn(scenarios) -> pytree with trailing batch axes``, run over consecutive tiles of ``sc``."""
+    n = sc.n
+    if _tile(n, tile) == n:
+        return fn(sc)
+    out = jax.lax.map(fn, _split_tiles(sc, tile))
+    return jax.tree.map(lambda a: jnp.moveaxis(a, 0, -2).reshape(a.shape[1:-1] + (n,)), out)
+
+
+def _tiled_sum(fn, sc: S.Scenarios, tile: int):
+    """``sum over tiles of fn(tile)`` for a scalar-valued ``fn``."""
+    if _tile(sc.n, tile) == sc.n:
+        return fn(sc)
+    return jnp.sum(jax.lax.map(fn, _split_tiles(sc, tile)))
+
+
+def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE) -> Callable:
     """Compiled ``(cfg, scenarios) -> Metrics`` for batches shaped like ``example`` (its size must
-    be a multiple of ``len(devices)``), sharded over ``devices``."""
+    be a multiple of ``len(devices)``), sharded over ``devices``, in tiles of ``tile`` per device."""
     mesh = Mesh(np.array(devices), (AXIS,))
 
     def local(c, sc):
-        return rollout(S.apply(c, sc), store=False).metrics
+        c = vary_like(c, sc)
+        return _tiled(lambda s: rollout(S.apply(c, s), store=False).metrics, sc, tile)
 
     out_specs = Metrics(*(P(None, AXIS) if f not in ("diverged", "t_div") else P(AXIS)
                           for f in Metrics._fields))
@@ -157,3 +192,27 @@ def evaluate(cfg: Config, spec: dict, *, n: int, seed: int = 0, split: str = "te
     merged = Metrics(*(np.concatenate([getattr(done[i], f) for i in range(n_chunks)], axis=-1)[..., :n]
                        for f in Metrics._fields))
     return scen, merged
+
+
+def make_value_and_grad(cfg: Config, example: S.Scenarios, devices, cost: Callable,
+                        checkpoint: int | None = 0, tile: int = TILE) -> Callable:
+    """Compiled ``(cfg, scenarios) -> (value, d value / d cfg)`` where value is the mean over the
+    batch of ``cost(metrics)`` (per scenario, shape ``(B,)``), sharded like :func:`make_evaluator`:
+    each device sums its scenarios, one ``psum`` adds the devices. Reverse mode through the
+    checkpointed rollout (``checkpoint``: segment length, 0 = automatic, None = none)."""
+    mesh = Mesh(np.array(devices), (AXIS,))
+    n = example.n
+
+    def local(c, sc):
+        # cast the replicated config to varying once, here: its gradient is then one psum,
+        # not an all-reduce per use inside every step of the scan
+        c = vary_like(c, sc)
+        part = _tiled_sum(lambda s: jnp.sum(cost(rollout(S.apply(c, s), store=False,
+                                                         checkpoint=checkpoint).metrics)), sc, tile)
+        return jax.lax.psum(part, AXIS) / n
+
+    fn = jax.shard_map(local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)),
+                       out_specs=P())
+    shard = NamedSharding(mesh, P())
+    return jax.jit(jax.value_and_grad(fn), in_shardings=(shard, jax.tree.map(
+        lambda a: NamedSharding(mesh, _last_axis_spec(a)), example)))

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 
 from ._pytree import pytree_dataclass
 
@@ -49,9 +50,12 @@ class Gains:
     lam_t: jax.Array
     e_floor: jax.Array
 
-    def channels(self, lo: int, hi: int) -> "Gains":
-        """The gains of channels ``lo:hi`` (0:3 position, 3:6 attitude)."""
-        return jax.tree.map(lambda a: a[lo:hi], self)
+    def split(self) -> tuple["Gains", "Gains"]:
+        """The gains of the position channels (x, y, z) and of the attitude channels (φ, θ, ψ)."""
+        parts = [jnp.split(a, [3]) for a in jax.tree.leaves(self)]
+        treedef = jax.tree.structure(self)
+        return (jax.tree.unflatten(treedef, [p[0] for p in parts]),
+                jax.tree.unflatten(treedef, [p[1] for p in parts]))
 
 
 GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Gains))

@@ -81,37 +81,43 @@ def coupling(rates: jax.Array, p: PlantParams) -> jax.Array:
     :math:`(a_1\dot\theta\dot\psi + b_1\Omega_r\dot\theta,\; a_2\dot\phi\dot\psi - b_2\Omega_r\dot\phi,\; a_3\dot\phi\dot\theta)`
     for ``rates`` :math:`= (\dot\phi, \dot\theta, \dot\psi)`.
     """
-    a, b = p.a, p.b
-    dphi, dth, dpsi = rates[0], rates[1], rates[2]
+    a1, a2, a3 = jnp.unstack(p.a)
+    b1, b2 = jnp.unstack(p.b)
+    dphi, dth, dpsi = jnp.unstack(rates)
     return jnp.stack([
-        a[0] * dth * dpsi + b[0] * p.Omega_r * dth,
-        a[1] * dphi * dpsi - b[1] * p.Omega_r * dphi,
-        a[2] * dphi * dth,
+        a1 * dth * dpsi + b1 * p.Omega_r * dth,
+        a2 * dphi * dpsi - b2 * p.Omega_r * dphi,
+        a3 * dphi * dth,
     ])
 
 
 def dynamics(x: jax.Array, U: jax.Array, d: jax.Array, p: PlantParams) -> jax.Array:
     """Right-hand side of eq. (1): ``(state (12,), U (4,), d (6,), params) -> dstate (12,)``."""
-    phi, th, psi = x[6], x[8], x[10]
-    vel = jnp.stack([x[1], x[3], x[5]])
-    rates = jnp.stack([x[7], x[9], x[11]])
-    c, f = p.c, p.f
+    # Rows by unstack (not x[i]): the transpose of an unstack is one stack, of each x[i] a pad.
+    _, vx, _, vy, _, vz, phi, dphi, th, dth, psi, dpsi = jnp.unstack(x)
+    vel = jnp.stack([vx, vy, vz])
+    rates = jnp.stack([dphi, dth, dpsi])
+    c_p, c_a = jnp.split(p.c, [3])
+    d_p, d_a = jnp.split(d, [3])
+    U_t, U_q = jnp.split(U, [1])
     # One (3, *batch) evaluation of the trigonometry, materialised once: without the barrier XLA
     # fuses (duplicates) the polynomial into every consumer row.
     sin, cos = jax.lax.optimization_barrier(sincos(jnp.stack([phi, th, psi])))
-    sphi, sth, spsi = sin[0], sin[1], sin[2]
-    cphi, cth, cpsi = cos[0], cos[1], cos[2]
-    thrust = U[0] / p.m
+    sphi, sth, spsi = jnp.unstack(sin)
+    cphi, cth, cpsi = jnp.unstack(cos)
+    thrust = U_t[0] / p.m
     acc = jnp.stack([
         (cphi * sth * cpsi + sphi * spsi) * thrust,
         (cphi * sth * spsi - sphi * cpsi) * thrust,
         cphi * cth * thrust - p.g,
-    ]) - c[:3] * vel + d[:3]
-    ang = coupling(rates, p) + f * U[1:] - c[3:] * rates + d[3:]
-    return jnp.stack([vel[0], acc[0], vel[1], acc[1], vel[2], acc[2],
-                      rates[0], ang[0], rates[1], ang[1], rates[2], ang[2]])
+    ]) - c_p * vel + d_p
+    ang = coupling(rates, p) + p.f * U_q - c_a * rates + d_a
+    ax, ay, az = jnp.unstack(acc)
+    aphi, ath, apsi = jnp.unstack(ang)
+    return jnp.stack([vx, ax, vy, ay, vz, az, dphi, aphi, dth, ath, dpsi, apsi])
 
 
 def position(x: jax.Array) -> jax.Array:
     """Tracked outputs ``(x, y, z, psi)`` of a state, shape ``(4,)``."""
-    return jnp.stack([x[0], x[2], x[4], x[10]])
+    r = jnp.unstack(x)
+    return jnp.stack([r[0], r[2], r[4], r[10]])

@@ -69,9 +69,10 @@ class Result(NamedTuple):
 
 
 def _all_finite(tree, nb: int):
-    """Per scenario: every element of every leaf finite (reduces all but the ``nb`` trailing axes)."""
-    ok = [jnp.all(jnp.isfinite(a), axis=tuple(range(a.ndim - nb))) for a in jax.tree.leaves(tree)]
-    return functools.reduce(jnp.logical_and, ok)
+    """Per scenario: every element of every leaf finite. One sum per scenario: a NaN or inf anywhere
+    makes it non-finite (reduces all but the ``nb`` trailing axes)."""
+    sums = [jnp.sum(a, axis=tuple(range(a.ndim - nb))) for a in jax.tree.leaves(tree)]
+    return jnp.isfinite(functools.reduce(jnp.add, sums))
 
 
 def _expand(a, nb: int):
@@ -84,8 +85,9 @@ def _measure(cfg: Config, x, k):
     return x if cfg.noise is None else cfg.noise(x, k)
 
 
-def make_step(cfg: Config):
-    """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments)."""
+def make_step(cfg: Config, store: bool = True):
+    """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments);
+    with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``."""
     dt = cfg.sim.dt
     ctrl = Cascade(cfg.surface)
     integrate = INTEGRATORS[cfg.sim.integrator]
@@ -102,12 +104,15 @@ def make_step(cfg: Config):
         e = info.e if cfg.noise is None else info.e - (seen - c.x)[0::2]  # true tracking errors
         rhs = lambda s, x: dynamics(x, U, _expand(cfg.disturbance(s, c.dist), nb), cfg.plant)  # noqa: E731
         x = integrate(rhs, t, c.x, dt)
-        ok = _all_finite((x, U, cs), nb) & (jnp.max(jnp.abs(x), axis=0) <= cfg.divergence_bound)
+        # |x| <= bound is false for NaN too. Checking U covers the controller memory: every
+        # derivative of that memory is built from quantities U_k depends on (errors, S, zeta1, the
+        # attitude command), so with x_k bounded a non-finite memory shows in U_k first.
+        ok = jnp.all(jnp.abs(x) <= cfg.divergence_bound, axis=0) & _all_finite(U, nb)
         valid = ~c.diverged & ok
         acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt)
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
-        last = keep((U, e, info.S), c.last)
-        log = (t, c.x, *last, info.zeta1, c.ctrl, valid)
+        last = keep((U, e, info.S), c.last) if store else c.last
+        log = (t, c.x, *last, info.zeta1, c.ctrl, valid) if store else None
         nxt = Carry(x=keep(x, c.x), ctrl=keep(cs, c.ctrl),
                     dist=cfg.disturbance.advance(c.dist, k, dt), acc=acc, diverged=c.diverged | ~ok,
                     t_div=jnp.where(c.diverged | ok, c.t_div, t), last=last)
@@ -123,7 +128,7 @@ def _varying_axes(a) -> frozenset:
     return frozenset(mat.varying) if mat is not None else frozenset(getattr(t, "vma", ()))
 
 
-def _vary_like(tree, ref):
+def vary_like(tree, ref):
     """Cast the leaves of ``tree`` to vary along every ``shard_map`` axis that some leaf of ``ref``
     varies along (a scan carry must have one type in and out; constants such as zero accumulators,
     and anything derived only from replicated parameters, start invariant)."""
@@ -151,7 +156,7 @@ def init_carry(cfg: Config) -> Carry:
                   diverged=jnp.zeros(batch, bool), t_div=jnp.full(batch, jnp.inf, dtype),
                   last=(U0, info.e, info.S))
     full = lambda a: jnp.broadcast_to(a, a.shape[:a.ndim - len(batch)] + batch)  # noqa: E731
-    return _vary_like(jax.tree.map(full, carry), cfg)
+    return vary_like(jax.tree.map(full, carry), cfg)
 
 
 def segment_length(n: int) -> int:
@@ -177,7 +182,7 @@ def rollout(cfg: Config, *, store: bool = True, decimate: int = 1,
     n = cfg.sim.n_steps
     if decimate < 1 or n % decimate:
         raise ValueError(f"decimate={decimate} must be a positive divisor of n_steps={n}")
-    step = make_step(cfg)
+    step = make_step(cfg, store)
     carry = init_carry(cfg)
     if checkpoint is not None:
         if store:

@@ -15,7 +15,6 @@ sliced to the group's channels. A new surface is a new class with these two meth
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from ._math import sig, spow
@@ -41,7 +40,6 @@ class ITSMC:
 
     def __call__(self, e, de, I, gains):
         dI = gains.lam1 * sig(e, gains.gam1) + gains.lam2 * sig(de, gains.gam2)
-        dI = jax.lax.optimization_barrier(dI)
         return de + I, -dI, dI
 
 

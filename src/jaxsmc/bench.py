@@ -1,0 +1,87 @@
+"""``jaxsmc bench``: throughput of the full paper closed loop (cascade, three loops each way,
+command filter, RK4) in scenario-steps per second, forward and forward + reverse-mode gradient,
+for several batch sizes and both precisions. Compile time is reported apart; peak memory is XLA's
+own accounting of the compiled executable (arguments + outputs + temporaries, all devices)."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import evaluate as E
+from . import scenarios as S
+from .config import build
+
+
+def _paper_cost(m):
+    return jnp.sum(m.ise, axis=0) + 1e-4 * jnp.sum(m.tv_rate, axis=0)
+
+
+def _timed(fn, *args, repeats=2):
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def _peak_bytes(compiled) -> int | None:
+    try:
+        ma = compiled.memory_analysis()
+        return int(ma.argument_size_in_bytes + ma.output_size_in_bytes + ma.temp_size_in_bytes)
+    except Exception:  # some backends do not report
+        return None
+
+
+def run(raw: dict, batches, dtypes, modes, devices, repeats=2, log=print) -> list[dict]:
+    """One row per (dtype, batch, mode); each row has rate (scenario-steps/s), run and compile
+    seconds, peak bytes and devices used."""
+    rows = []
+    spec = S.load_spec("paper")
+    for dtype in dtypes:
+        jax.config.update("jax_enable_x64", dtype == "float64")
+        cfg = build(raw, np.float64 if dtype == "float64" else np.float32)
+        steps = cfg.sim.n_steps
+        for B in batches:
+            devs = devices[:max(1, min(len(devices), B))]
+            Bp = math.ceil(B / len(devs)) * len(devs)
+            sc = S.sample(S.split_key(0, "test"), spec, Bp)
+            for mode in modes:
+                if mode == "forward":
+                    fn = E.make_evaluator(cfg, sc, devs)
+                else:
+                    fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost)
+                t = time.perf_counter()
+                compiled = fn.lower(cfg, sc).compile()
+                t_compile = time.perf_counter() - t
+                t_run = _timed(compiled, cfg, sc, repeats=repeats)
+                row = dict(dtype=dtype, batch=Bp, mode=mode, devices=len(devs), steps=steps,
+                           run_s=t_run, compile_s=t_compile, rate=Bp * steps / t_run,
+                           peak_bytes=_peak_bytes(compiled))
+                rows.append(row)
+                log(row)
+    jax.config.update("jax_enable_x64", False)
+    return rows
+
+
+def table(rows: list[dict]) -> str:
+    fwd = {(r["dtype"], r["batch"]): r["run_s"] for r in rows if r["mode"] == "forward"}
+    lines = ["| dtype | batch | mode | devices | scenario-steps/s | run (s) | compile (s) | "
+             "peak memory (MB) | × forward |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ratio = r["run_s"] / fwd[(r["dtype"], r["batch"])] if (r["dtype"], r["batch"]) in fwd else None
+        mem = "n/a" if r["peak_bytes"] is None else f"{r['peak_bytes'] / 2**20:.0f}"
+        lines.append(f"| {r['dtype']} | {r['batch']} | {r['mode']} | {r['devices']} | "
+                     f"{r['rate']:.3g} | {r['run_s']:.3f} | {r['compile_s']:.2f} | {mem} | "
+                     f"{'' if ratio is None else f'{ratio:.2f}'} |")
+    return "\n".join(lines)
+
+
+def to_json(rows) -> str:
+    return json.dumps(rows, indent=2)
