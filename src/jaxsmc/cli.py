@@ -285,6 +285,102 @@ def cmd_bench(args):
         print(bench.table(rows))
 
 
+def cmd_tune(args):
+    import json
+
+    import numpy as np
+
+    from . import experiment, plots
+    from . import tuning as TU
+    from .config import read_toml
+    from .evaluate import select_devices
+    from .io import atomic_write, toml_dumps, write_json
+
+    if args.resume:
+        rdir = Path(args.resume)
+        if not (rdir / "config.toml").exists():
+            raise ConfigError(f"--resume {rdir}: not a tuning run directory (no config.toml)")
+        tc = TU.validate(read_toml(rdir / "config.toml", "tuning config"))
+        if args.config and TU.validate(read_toml(args.config, "tuning config")) != tc:
+            raise ConfigError(f"--resume {rdir}: that run was made with another config than {args.config}")
+        if args.out and Path(args.out) != rdir:
+            raise ConfigError("--resume continues in its own directory; leave --out out")
+        out = rdir
+    else:
+        tc = TU.validate(read_toml(args.config, "tuning config")) if args.config else TU.default_config()
+        out = Path(args.out)
+        if (out / "checkpoint.npz").exists():
+            raise ConfigError(f"{out} already holds a tuning run; continue it with --resume {out}")
+    devices = select_devices(args.devices)
+    t0 = time.perf_counter()
+    atomic_write(out / "config.toml", toml_dumps(tc))
+    run = TU.Run(tc, devices)
+    steps = tc["optim"]["steps"]
+
+    def show(row, total):
+        el = row["wall_s"]
+        eta = el / row["step"] * (total - row["step"])
+        val = "" if row["val_total"] is None else f" val {row['val_total']:.3f}"
+        sys.stderr.write(f"step {row['step']:3d}/{total} T={row['horizon']:g}s loss {row['loss']:.4f} "
+                         f"(tracking {row['tracking']:.3f}, chatter {row['chatter']:.3f}){val} "
+                         f"skipped {row['skipped']}  {el:6.1f} s, ETA {eta:5.1f} s\n")
+
+    print(f"tuning {', '.join(p.name for p in run.params)} of {tc['base']['surface']} on "
+          f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devices)} device(s)")
+    try:
+        res = TU.train(run, out, resume=bool(args.resume), progress=show)
+    except TU.TuningError as err:
+        sys.stderr.write(f"jaxsmc tune: {err}\n")
+        raise SystemExit(1) from None
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\ninterrupted: continue with  jaxsmc tune --resume {out}\n")
+        raise SystemExit(130) from None
+    candidates = {"paper": run.u0, "tuned (gradient)": res["u"]}
+    budget = steps * run._pad(tc["scenarios"]["batch"])
+    es = None
+    if tc["baseline"]["method"] == "es":
+        sys.stderr.write(f"gradient-free baseline: antithetic ES with the same {budget} rollouts\n")
+        es = TU.es_baseline(run, budget)
+        candidates["ES baseline"] = es["u"]
+    table = TU.heldout(run, candidates)
+    n_test, T = tc["scenarios"]["test"], tc["eval"]["T"]
+    paths = [atomic_write(out / "gains.toml", TU.gains_toml(run, res["u"], f"best on validation, "
+                                                                           f"step {res['step']}"))]
+    if es is not None:
+        paths.append(atomic_write(out / "gains_es.toml", TU.gains_toml(run, es["u"], "ES baseline")))
+    paths.append(write_json(out / "heldout.json", table))
+    # figures: loss and gains, before/after on the paper experiment
+    z = np.load(out / "gains_history.npz")
+    paper_vals = {p.name: np.asarray(TU.R.from_u(run.u0[p.name], p)) for p in run.params}
+    paths += plots.tuning_figures(res["history"], {k: z[k] for k in z.files}, paper_vals, out)
+    raw = TU.base_raw(tc, T)
+    before = experiment.run(raw)
+    after_raw = load_gains_into(raw, out / "gains.toml")
+    after = experiment.run(after_raw)
+    paths += plots.figures({"paper gains": before, "tuned gains": after},
+                           {"t": before["t"], "r": before["r"]}, out / "before_after")
+    md = TU.heldout_markdown(table, n_test, T)
+    rep = [f"# Tuning report", "", f"Tuned: {', '.join(p.name for p in run.params)} of "
+           f"{tc['base']['surface']} on '{tc['scenarios']['family']}' scenarios; {steps} steps of "
+           f"{run._pad(tc['scenarios']['batch'])} scenarios ({budget} rollouts), surrogate "
+           f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode. Best on validation at "
+           f"step {res['step']} (val cost {res['val']['total']:.3f}; paper = "
+           f"{run.cost_of(run.u0, 'val', tc['scenarios']['val'], T)['total']:.3f}).",
+           "" if es is None else f"ES baseline: {es['iters']} iterations, {es['rollouts']} rollouts.",
+           "", md, "![loss](fig_loss.png)", "", "![gains](fig_gains.png)", "",
+           "![before/after](before_after/fig_b_position_errors.png)", "",
+           "![inputs](before_after/fig_g_inputs.png)", ""]
+    paths.append(atomic_write(out / "report.md", "\n".join(rep)))
+    print(md)
+    _say(paths, t0)
+
+
+def load_gains_into(raw, path):
+    from .config import apply_gains_file, validate
+
+    return validate(apply_gains_file(raw, path))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxsmc", description="Sliding-mode quadrotor simulator and gain tuner.",
                      formatter_class=_Fmt)
@@ -331,6 +427,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="call jax.distributed.initialize() first (multi-host runs)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("tune", formatter_class=_Fmt,
+                       help="tune the gains by gradient descent through the closed loop (main job)",
+                       description="Tune sliding-mode gains on training scenarios, validate with the "
+                       "exact controller, compare paper, tuned and gradient-free gains on held-out "
+                       "scenarios. Writes config.toml, history.csv, checkpoint.npz, gains.toml "
+                       "(use with --gains), heldout.json, report.md and figures into DIR.")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="tuning config TOML (default: the packaged default, tuning/default.toml)")
+    p.add_argument("--out", metavar="DIR", default="runs/tune", help="run directory")
+    p.add_argument("--resume", metavar="DIR", default=None, help="continue an interrupted run")
+    p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("bench", parents=[common], formatter_class=_Fmt,
                        help="throughput of the paper closed loop, forward and gradient",

@@ -30,6 +30,7 @@ from .gains import GAIN_NAMES, Gains
 from .metrics import MetricParams
 from .plant import PlantParams
 from .surfaces import SURFACES
+from .surrogates import EXACT, Ops
 from .integrators import INTEGRATORS
 
 
@@ -253,13 +254,13 @@ def _split(item: str):
 
 
 def apply_gains_file(raw: dict, path: str | Path) -> dict:
-    """Override ``[gains]`` (any subset) from a gains TOML file such as a tuning run's ``gains.toml``.
-    A ``[meta]`` table, if present, is informational; a ``surface`` in it sets ``controller.surface``."""
+    """Override ``[gains]`` (any subset) from a gains TOML file such as a tuning run's ``gains.toml``;
+    an optional ``[command_filter]`` table sets ``wn``; ``[meta]`` is informational."""
     data = read_toml(path, "gains file")
     for section in data:
-        if section not in ("gains", "meta"):
+        if section not in ("gains", "command_filter", "meta"):
             raise ConfigError(f"gains file {str(path)!r}: unknown section {section!r} "
-                              "(expected [gains] and optionally [meta])")
+                              "(expected [gains], optionally [command_filter] and [meta])")
     gains = data.get("gains")
     if not isinstance(gains, dict) or not gains:
         raise ConfigError(f"gains file {str(path)!r}: no [gains] table")
@@ -268,6 +269,10 @@ def apply_gains_file(raw: dict, path: str | Path) -> dict:
         if key not in SCHEMA["gains"]:
             raise ConfigError(f"gains file {str(path)!r}: unknown key gains.{key!r}")
         raw["gains"][key] = value
+    for key, value in data.get("command_filter", {}).items():
+        if key != "wn":
+            raise ConfigError(f"gains file {str(path)!r}: unknown key command_filter.{key!r}")
+        raw["command_filter"]["wn"] = value
     return raw
 
 
@@ -297,12 +302,13 @@ class SimSettings:
         return self.dt * self.n_steps
 
 
-@pytree_dataclass(static=("sim", "surface"))
+@pytree_dataclass(static=("sim", "surface", "ops"))
 class Config:
     """Everything a rollout needs. ``sim`` and ``surface`` are static; every other field is a leaf.
 
     ``plant`` is the true plant; ``nominal`` (defaults to ``plant``) is the model the controller uses;
-    ``noise`` (a :class:`~jaxsmc.disturbances.MeasurementNoise` or None) corrupts what it sees.
+    ``noise`` (a :class:`~jaxsmc.disturbances.MeasurementNoise` or None) corrupts what it sees;
+    ``ops`` (static) chooses exact laws or differentiable surrogates (:mod:`jaxsmc.surrogates`).
     """
 
     plant: PlantParams
@@ -317,6 +323,7 @@ class Config:
     surface: str
     nominal: PlantParams | None = None
     noise: Any = None
+    ops: Ops = EXACT
 
     def controller_params(self) -> ControllerParams:
         return ControllerParams(self.gains, self.plant if self.nominal is None else self.nominal,

@@ -40,6 +40,7 @@ from ._pytree import pytree_dataclass
 from .gains import Gains
 from .plant import PlantParams, coupling
 from .surfaces import SURFACES
+from .surrogates import EXACT, Ops
 from .switching import SWITCHING, STState
 
 
@@ -117,6 +118,7 @@ class Cascade:
 
     surface: str = "itsmc"
     switching: str = "adaptive_st"
+    ops: Ops = EXACT
 
     @property
     def _surf(self):
@@ -130,10 +132,10 @@ class Cascade:
         """Position loop; returns (u_p (3,), e, de, S, dsurf)."""
         pos, vel = _pos_vel(x)
         e, de = pos - r[0], vel - dr[0]
-        S, corr, dsurf = self._surf(e, de, surf_p, g_p)
+        S, corr, dsurf = self._surf(e, de, surf_p, g_p, self.ops.group(0, 3))
         gravity = jnp.stack([0.0 * p.g, 0.0 * p.g, p.g])
         nominal = ddr[0] + gravity + jnp.split(p.c, [3])[0] * vel
-        u = p.m * (nominal + corr + self._sw.output(S, st_p, g_p))
+        u = p.m * (nominal + corr + self._sw.output(S, st_p, g_p, self.ops.group(0, 3)))
         return u, e, de, S, dsurf
 
     @staticmethod
@@ -178,13 +180,13 @@ class Cascade:
         dra = _cat(cs.filt_rate, dr[1])
         ddra = _cat(filt_acc, ddr[1])
         e_a, de_a = ang - ra, rate - dra
-        S_a, corr_a, dsurf_a = self._surf(e_a, de_a, cs.surf_a, g_a)
+        S_a, corr_a, dsurf_a = self._surf(e_a, de_a, cs.surf_a, g_a, self.ops.group(3, 6))
         nominal_a = ddra + jnp.split(p.c, [3])[1] * rate - coupling(rate, p)
-        acc_a = nominal_a + corr_a + self._sw.output(S_a, st_a, g_a)
+        acc_a = nominal_a + corr_a + self._sw.output(S_a, st_a, g_a, self.ops.group(3, 6))
         U = _cat(U1[None], acc_a / p.f)
 
         S = _cat(S_p, S_a)
-        dst = self._sw.deriv(S, cs.st, params.gains)
+        dst = self._sw.deriv(S, cs.st, params.gains, self.ops)
         euler = lambda a, da: a + dt * da  # noqa: E731
         nxt = ControllerState(
             surf_p=jax.tree.map(euler, cs.surf_p, dsurf_p),

@@ -97,13 +97,6 @@ def _tiled(fn, sc: S.Scenarios, tile: int):
     return jax.tree.map(lambda a: jnp.moveaxis(a, 0, -2).reshape(a.shape[1:-1] + (n,)), out)
 
 
-def _tiled_sum(fn, sc: S.Scenarios, tile: int):
-    """``sum over tiles of fn(tile)`` for a scalar-valued ``fn``."""
-    if _tile(sc.n, tile) == sc.n:
-        return fn(sc)
-    return jnp.sum(jax.lax.map(fn, _split_tiles(sc, tile)))
-
-
 def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE) -> Callable:
     """Compiled ``(cfg, scenarios) -> Metrics`` for batches shaped like ``example`` (its size must
     be a multiple of ``len(devices)``), sharded over ``devices``, in tiles of ``tile`` per device."""
@@ -195,24 +188,38 @@ def evaluate(cfg: Config, spec: dict, *, n: int, seed: int = 0, split: str = "te
 
 
 def make_value_and_grad(cfg: Config, example: S.Scenarios, devices, cost: Callable,
-                        checkpoint: int | None = 0, tile: int = TILE) -> Callable:
+                        checkpoint: int | None = 0, tile: int = TILE, has_aux: bool = False) -> Callable:
     """Compiled ``(cfg, scenarios) -> (value, d value / d cfg)`` where value is the mean over the
     batch of ``cost(metrics)`` (per scenario, shape ``(B,)``), sharded like :func:`make_evaluator`:
     each device sums its scenarios, one ``psum`` adds the devices. Reverse mode through the
-    checkpointed rollout (``checkpoint``: segment length, 0 = automatic, None = none)."""
+    checkpointed rollout (``checkpoint``: segment length, 0 = automatic, None = none).
+
+    With ``has_aux``, ``cost`` returns ``(total (B,), {name: (B,)})`` and the function returns
+    ``((value, {name: batch mean}), gradient)``.
+    """
     mesh = Mesh(np.array(devices), (AXIS,))
     n = example.n
+
+    def per_tile(c, s):
+        out = cost(rollout(S.apply(c, s), store=False, checkpoint=checkpoint).metrics)
+        total, terms = out if has_aux else (out, {})
+        return jnp.sum(total), {k: jnp.sum(v) for k, v in terms.items()}
 
     def local(c, sc):
         # cast the replicated config to varying once, here: its gradient is then one psum,
         # not an all-reduce per use inside every step of the scan
         c = vary_like(c, sc)
-        part = _tiled_sum(lambda s: jnp.sum(cost(rollout(S.apply(c, s), store=False,
-                                                         checkpoint=checkpoint).metrics)), sc, tile)
-        return jax.lax.psum(part, AXIS) / n
+        if _tile(sc.n, tile) == sc.n:
+            total, terms = per_tile(c, sc)
+        else:
+            total, terms = jax.tree.map(jnp.sum, jax.lax.map(lambda s: per_tile(c, s),
+                                                             _split_tiles(sc, tile)))
+        total, terms = jax.tree.map(lambda v: jax.lax.psum(v, AXIS) / n, (total, terms))
+        return (total, terms) if has_aux else total
 
+    out_specs = (P(), P()) if has_aux else P()
     fn = jax.shard_map(local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)),
-                       out_specs=P())
+                       out_specs=out_specs)
     shard = NamedSharding(mesh, P())
-    return jax.jit(jax.value_and_grad(fn), in_shardings=(shard, jax.tree.map(
+    return jax.jit(jax.value_and_grad(fn, has_aux=has_aux), in_shardings=(shard, jax.tree.map(
         lambda a: NamedSharding(mesh, _last_axis_spec(a)), example)))

@@ -87,10 +87,18 @@ def _toml_value(v) -> str:
 
 
 def toml_dumps(raw: dict) -> str:
-    """Write a dict of sections of scalars, strings and flat arrays as TOML (the subset configs use)."""
+    """Write a dict of sections (tables of scalars, strings, arrays and sub-tables) as TOML: the
+    subset jaxsmc's configs use."""
     out = []
-    for section, table in raw.items():
-        out.append(f"[{section}]")
-        out += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+
+    def table(name, t):
+        out.append(f"[{name}]")
+        out.extend(f"{k} = {_toml_value(v)}" for k, v in t.items() if not isinstance(v, dict))
         out.append("")
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}", v)
+
+    for section, t in raw.items():
+        table(section, t)
     return "\n".join(out)

@@ -163,3 +163,36 @@ def replay_figure(replays: dict, outdir: str | Path, name: str = "fig_worst_repl
     axes[0].legend(fontsize=7)
     axes[-1].set_xlabel("t (s)")
     return _save(fig, Path(outdir) / name)
+
+
+def tuning_figures(history: list[dict], gains_hist: dict, paper: dict, outdir: str | Path) -> list[Path]:
+    """Loss curves (training terms and validation) and the tuned gains relative to their start."""
+    outdir = Path(outdir)
+    steps = np.array([h["step"] for h in history])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k in ("loss", "tracking", "chatter"):
+        ax.plot(steps, [h[k] for h in history], label=f"train {k}")
+    vs = [(h["step"], h["val_total"], h["val_tracking"]) for h in history if h["val_total"] is not None]
+    if vs:
+        v = np.array(vs)
+        ax.plot(v[:, 0], v[:, 1], "ko-", label="val total (exact)")
+        ax.plot(v[:, 0], v[:, 2], "ks--", label="val tracking (exact)")
+    ax.axhline(1.0, color="gray", lw=0.8)
+    ax.set_xlabel("step"), ax.set_ylabel("cost (paper = 1)")
+    ax.legend(fontsize=7), ax.grid(alpha=0.3)
+    ax.set_title("tuning loss")
+    paths = [_save(fig, outdir / "fig_loss.png")]
+    fig, axes = plt.subplots(len(gains_hist), 1, figsize=(7, 1.8 * len(gains_hist)), sharex=True,
+                             squeeze=False)
+    names = ["x", "y", "z", "φ", "θ", "ψ"]
+    for ax, (k, v) in zip(axes[:, 0], gains_hist.items()):
+        v = np.asarray(v).reshape(len(steps), -1)
+        p0 = np.asarray(paper[k]).reshape(-1)
+        for j in range(v.shape[1]):
+            ax.plot(steps, v[:, j] / p0[j], lw=0.9, label=names[j] if v.shape[1] == 6 else k)
+        ax.set_ylabel(f"{k} / start")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=6)
+    axes[-1, 0].set_xlabel("step")
+    paths.append(_save(fig, outdir / "fig_gains.png"))
+    return paths

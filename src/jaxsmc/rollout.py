@@ -89,7 +89,7 @@ def make_step(cfg: Config, store: bool = True):
     """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments);
     with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``."""
     dt = cfg.sim.dt
-    ctrl = Cascade(cfg.surface)
+    ctrl = Cascade(cfg.surface, ops=cfg.ops)
     integrate = INTEGRATORS[cfg.sim.integrator]
     cparams = cfg.controller_params()
     dtype = cfg.x0.dtype
@@ -147,7 +147,7 @@ def init_carry(cfg: Config) -> Carry:
     dtype = cfg.x0.dtype
     batch = cfg.x0.shape[1:]
     t0 = jnp.zeros((), dtype)
-    ctrl, params = Cascade(cfg.surface), cfg.controller_params()
+    ctrl, params = Cascade(cfg.surface, ops=cfg.ops), cfg.controller_params()
     seen = _measure(cfg, cfg.x0, jnp.int32(0))
     cs = ctrl.init(seen, t0, cfg.reference, params)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.

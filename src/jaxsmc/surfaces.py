@@ -3,13 +3,14 @@ r"""Sliding surfaces, one per class, each acting on a group of channels (arrays 
 A surface has two pure functions:
 
 * ``init(e, de, gains) -> state``: its memory at :math:`t = 0`;
-* ``__call__(e, de, state, gains) -> (S, acc_corr, dstate)``: the sliding variable :math:`S`, the
+* ``__call__(e, de, state, gains, ops) -> (S, acc_corr, dstate)``: the sliding variable :math:`S`, the
   correction added to the nominal acceleration in the equivalent control
   (:math:`a_{eq} = \text{nominal} + \text{acc\_corr}`, chosen so that :math:`\dot S = 0` on the
   nominal model), and the time derivative of its memory (integrated by the controller).
 
 ``e`` is measured minus reference, ``de`` its time derivative, ``gains`` a :class:`~jaxsmc.gains.Gains`
-sliced to the group's channels. A new surface is a new class with these two methods, registered in
+sliced to the group's channels, ``ops`` the group's :class:`~jaxsmc.surrogates.Ops` (sign and
+fractional powers, exact or with surrogate derivatives). A new surface is a new class with these two methods, registered in
 :data:`SURFACES`.
 """
 
@@ -17,7 +18,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._math import sig, spow
+from ._math import spow
+from .surrogates import EXACT
 
 
 class ITSMC:
@@ -38,8 +40,8 @@ class ITSMC:
     def init(e, de, gains):
         return -de
 
-    def __call__(self, e, de, I, gains):
-        dI = gains.lam1 * sig(e, gains.gam1) + gains.lam2 * sig(de, gains.gam2)
+    def __call__(self, e, de, I, gains, ops=EXACT):
+        dI = gains.lam1 * ops.sig(e, gains.gam1) + gains.lam2 * ops.sig(de, gains.gam2)
         return de + I, -dI, dI
 
 
@@ -52,7 +54,7 @@ class LSMC:
     def init(e, de, gains):
         return ()
 
-    def __call__(self, e, de, state, gains):
+    def __call__(self, e, de, state, gains, ops=EXACT):
         return de + gains.rho * e, -gains.rho * de, ()
 
 
@@ -72,8 +74,8 @@ class TSMC:
     def init(e, de, gains):
         return ()
 
-    def __call__(self, e, de, state, gains):
-        S = de + gains.beta * sig(e, gains.lam_t)
+    def __call__(self, e, de, state, gains, ops=EXACT):
+        S = de + gains.beta * ops.sig(e, gains.lam_t)
         slope = gains.beta * gains.lam_t * spow(jnp.maximum(jnp.abs(e), gains.e_floor), gains.lam_t - 1.0)
         return S, -slope * de, ()
 

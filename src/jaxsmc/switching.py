@@ -19,7 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ._math import sig
+from .surrogates import EXACT
 
 
 class STState(NamedTuple):
@@ -39,14 +39,14 @@ class AdaptiveSuperTwisting:
         return STState(v=jnp.zeros_like(gains.zeta1_0), zeta1=gains.zeta1_0)
 
     @staticmethod
-    def output(S, st: STState, gains):
-        return -st.zeta1 * sig(S, 0.5) + st.v
+    def output(S, st: STState, gains, ops=EXACT):
+        return -st.zeta1 * ops.sig(S, 0.5) + st.v
 
     @staticmethod
-    def deriv(S, st: STState, gains) -> STState:
+    def deriv(S, st: STState, gains, ops=EXACT) -> STState:
         zeta2 = 2.0 * gains.tau * st.zeta1
-        dv = -zeta2 * jnp.sign(S)
-        adapt = gains.eps * jnp.sqrt(gains.vartheta / 2.0) * jnp.sign(jnp.abs(S) - gains.mu)
+        dv = -zeta2 * ops.sign(S)
+        adapt = gains.eps * jnp.sqrt(gains.vartheta / 2.0) * ops.sign(jnp.abs(S) - gains.mu)
         dzeta1 = jnp.where(st.zeta1 > gains.zetam, adapt, gains.eta)
         return STState(v=dv, zeta1=dzeta1)
 

@@ -1,0 +1,113 @@
+r"""Bounded reparameterisation of the tuned gains.
+
+Each tuned parameter is a 6-vector (one value per channel; ``wn`` is a scalar) kept strictly inside
+its bounds ``[lo, hi]`` by optimising an unconstrained :math:`u`:
+
+* positive gains (``log``): :math:`p = \exp\!\big(\ln lo + (\ln hi - \ln lo)\,\sigma(u)\big)`,
+  a sigmoid in log space, so steps are relative changes;
+* exponents (``sigmoid``: γ1, γ2 and the TSMC λ, which must stay in (0, 1)):
+  :math:`p = lo + (hi - lo)\,\sigma(u)`.
+
+:func:`to_u` is the exact inverse on the open interval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import ConfigError
+from .gains import GAIN_NAMES
+
+EXPONENTS = ("gam1", "gam2", "lam_t")
+TUNABLE = tuple(n for n in GAIN_NAMES if n not in ("vartheta", "e_floor")) + ("wn",)
+DEFAULT_BOUNDS = {
+    "lam1": (1.0, 2000.0), "lam2": (0.5, 500.0), "gam1": (0.05, 0.99), "gam2": (0.05, 0.99),
+    "eps": (0.1, 300.0), "mu": (1e-3, 1.0), "zetam": (1e-3, 50.0), "eta": (1e-3, 100.0),
+    "tau": (0.05, 20.0), "zeta1_0": (1e-4, 20.0), "rho": (0.1, 1000.0), "beta": (0.1, 500.0),
+    "lam_t": (0.05, 0.99), "wn": (20.0, 2000.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    name: str
+    lo: float
+    hi: float
+
+    @property
+    def kind(self) -> str:
+        return "sigmoid" if self.name in EXPONENTS else "log"
+
+
+def make_params(names, bounds: dict | None = None) -> tuple[Param, ...]:
+    """Validated parameter list: known tunable names, ``lo < hi``, exponents inside (0, 1),
+    positive gains with ``lo > 0``."""
+    bounds = dict(bounds or {})
+    out = []
+    if not names:
+        raise ConfigError("tune.params: name at least one parameter to tune")
+    for n in names:
+        if n not in TUNABLE:
+            raise ConfigError(f"tune.params: {n!r} is not a tunable gain; tunable: {', '.join(TUNABLE)}")
+    for n in bounds:
+        if n not in names:
+            raise ConfigError(f"tune.bounds.{n}: {n!r} is not among tune.params")
+    for n in names:
+        b = bounds.get(n, DEFAULT_BOUNDS[n])
+        if not (isinstance(b, (list, tuple)) and len(b) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in b)):
+            raise ConfigError(f"tune.bounds.{n}: expected [low, high], got {b!r}")
+        lo, hi = float(b[0]), float(b[1])
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
+            raise ConfigError(f"tune.bounds.{n}: low {lo:g} must be below high {hi:g}")
+        if n in EXPONENTS and not (0.0 < lo and hi < 1.0):
+            raise ConfigError(f"tune.bounds.{n}: the exponent must stay in (0, 1), got [{lo:g}, {hi:g}]")
+        if n not in EXPONENTS and lo <= 0:
+            raise ConfigError(f"tune.bounds.{n}: the gain must stay positive, got low {lo:g}")
+        out.append(Param(n, lo, hi))
+    return tuple(out)
+
+
+def from_u(u, p: Param):
+    """Unconstrained → bounded value (same shape)."""
+    s = jax.nn.sigmoid(u)
+    if p.kind == "sigmoid":
+        return p.lo + (p.hi - p.lo) * s
+    return jnp.exp(np.log(p.lo) + (np.log(p.hi) - np.log(p.lo)) * s)
+
+
+def to_u(v, p: Param):
+    """Bounded value → unconstrained; values must lie strictly inside the bounds."""
+    v = np.asarray(v, np.float64)
+    if np.any(v <= p.lo) or np.any(v >= p.hi):
+        raise ConfigError(f"tune.bounds.{p.name}: the starting value {v.tolist()} must lie strictly "
+                          f"inside [{p.lo:g}, {p.hi:g}]")
+    if p.kind == "sigmoid":
+        s = (v - p.lo) / (p.hi - p.lo)
+    else:
+        s = (np.log(v) - np.log(p.lo)) / (np.log(p.hi) - np.log(p.lo))
+    return np.log(s) - np.log1p(-s)
+
+
+def values(u: dict, params) -> dict:
+    return {p.name: from_u(u[p.name], p) for p in params}
+
+
+def apply(cfg, params, u: dict):
+    """``cfg`` with the tuned parameters set from ``u`` (others unchanged)."""
+    vals = values(u, params)
+    gains = {k: v.astype(cfg.gains.lam1.dtype) for k, v in vals.items() if k != "wn"}
+    cfg = dataclasses.replace(cfg, gains=dataclasses.replace(cfg.gains, **gains))
+    if "wn" in vals:
+        cfg = dataclasses.replace(cfg, wn=vals["wn"].astype(cfg.wn.dtype))
+    return cfg
+
+
+def initial_u(cfg, params) -> dict:
+    """``u`` of the config's current values (the paper gains for the paper preset)."""
+    cur = {p.name: (cfg.wn if p.name == "wn" else getattr(cfg.gains, p.name)) for p in params}
+    return {p.name: jnp.asarray(to_u(cur[p.name], p), cfg.x0.dtype) for p in params}

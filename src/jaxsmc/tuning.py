@@ -1,0 +1,496 @@
+r"""Gain tuning by gradient descent through the closed loop (the main job of jaxsmc).
+
+Cost of one scenario, every term normalised by its mean under the starting (paper) gains on a fixed
+reference batch of training scenarios at the same horizon, so 1.0 means "as good as the paper":
+
+.. math::
+    J = w_p \frac{P}{P_0} + w_a \frac{A}{A_0} + w_c \frac{1}{4}\sum_j \frac{TV_j}{TV_{j,0}}
+        + w_e \frac{1}{4}\sum_j \frac{E_j}{E_{j,0}} + w_s\Big(\mathrm{softplus}\big(\tfrac{\max_i \mathrm{peak}_i - e_{safe}}{0.1\,e_{safe}}\big) + [\text{diverged}]\Big)
+
+with :math:`P = \sum_{x,y,z}` ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the
+chattering index (total variation per second) and :math:`E_j` the effort of input j. The
+reported *tracking cost* is :math:`(w_p P/P_0 + w_a A/A_0)/(w_p + w_a)`.
+
+Optimiser: optax chain of global-norm clipping and Adam on a warm-up + cosine schedule, wrapped in
+``apply_if_finite`` (a step whose gradient is not finite is skipped and counted). Minibatches come
+from the ``train`` split (reused ``reuse`` steps), a horizon curriculum lengthens rollouts, the
+exact controller is validated on the ``val`` split every ``val_every`` steps, and the best gains on
+validation are kept. Held-out comparison on the ``test`` split with the exact controller.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import evaluate as E
+from . import reparam as R
+from . import scenarios as S
+from . import surrogates
+from .config import ConfigError, build, load
+from .io import atomic_write, toml_dumps, write_json, write_npz
+from .metrics import Metrics
+from .rollout import rollout
+
+SCHEMA = {
+    "base": {"preset": "paper", "surface": "itsmc", "set": []},
+    "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau"], "bounds": {}},
+    "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
+    "cost": {"tracking": "ise", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.3,
+             "w_effort": 0.0, "w_safety": 1.0, "e_safe": 1.5},
+    "optim": {"steps": 60, "lr": 0.08, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [25, 4.0]],
+              "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5,
+              "gradient": "reverse", "surrogate": "ste"},
+    "eval": {"T": 20.0},
+    "baseline": {"method": "es", "pairs": 4, "sigma": 0.15, "lr": 0.08},
+}
+
+
+class TuningError(RuntimeError):
+    """The run cannot go on (e.g. most gradients were not finite); the message says why."""
+
+
+def default_config() -> dict:
+    return validate(tomllib.loads(resources.files("jaxsmc").joinpath(
+        "presets", "tune_default.toml").read_text()))
+
+
+def _num(name, v, lo=None, hi=None, integer=False, lo_open=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+        raise ConfigError(f"{name}: expected {'an integer' if integer else 'a number'}, got {v!r}")
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}: must be finite, got {v}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ConfigError(f"{name}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{name}: must be <= {hi:g}, got {v:g}")
+    return v
+
+
+def validate(raw: dict) -> dict:
+    """Fill defaults and check a tuning config; errors name the field."""
+    out = copy.deepcopy(SCHEMA)
+    for sec, table in raw.items():
+        if sec not in SCHEMA:
+            raise ConfigError(f"unknown section [{sec}]; known: {', '.join(SCHEMA)}")
+        for k, v in table.items():
+            if k not in SCHEMA[sec]:
+                raise ConfigError(f"unknown key {sec}.{k!r}; known keys: {', '.join(SCHEMA[sec])}")
+            out[sec][k] = v
+    t, sc, c, o = out["tune"], out["scenarios"], out["cost"], out["optim"]
+    R.make_params(t["params"], t["bounds"])
+    if c["tracking"] not in ("ise", "itae"):
+        raise ConfigError(f"cost.tracking: expected 'ise' or 'itae', got {c['tracking']!r}")
+    for k in ("w_position", "w_attitude", "w_chatter", "w_effort", "w_safety"):
+        _num(f"cost.{k}", c[k], 0.0)
+    if c["w_position"] + c["w_attitude"] <= 0:
+        raise ConfigError("cost: w_position + w_attitude must be positive")
+    _num("cost.e_safe", c["e_safe"], 0.0, lo_open=True)
+    for k in ("batch", "reuse", "val", "test"):
+        _num(f"scenarios.{k}", sc[k], 1, integer=True)
+    _num("scenarios.seed", sc["seed"], 0, integer=True)
+    _num("optim.steps", o["steps"], 1, integer=True)
+    _num("optim.lr", o["lr"], 0.0, lo_open=True)
+    _num("optim.warmup", o["warmup"], 0, integer=True)
+    _num("optim.clip", o["clip"], 0.0, lo_open=True)
+    _num("optim.val_every", o["val_every"], 1, integer=True)
+    _num("optim.checkpoint_every", o["checkpoint_every"], 1, integer=True)
+    _num("optim.max_skip_share", o["max_skip_share"], 0.0, 1.0)
+    if o["gradient"] not in ("reverse", "forward"):
+        raise ConfigError(f"optim.gradient: expected 'reverse' or 'forward', got {o['gradient']!r}")
+    if o["surrogate"] not in surrogates.MODES:
+        raise ConfigError(f"optim.surrogate: expected one of {', '.join(surrogates.MODES)}, "
+                          f"got {o['surrogate']!r}")
+    hz = o["horizons"]
+    if not (isinstance(hz, list) and hz and all(isinstance(h, list) and len(h) == 2 for h in hz)):
+        raise ConfigError(f"optim.horizons: expected [[from_step, seconds], ...], got {hz!r}")
+    if hz[0][0] != 0 or any(b[0] <= a[0] for a, b in zip(hz, hz[1:])):
+        raise ConfigError("optim.horizons: steps must start at 0 and increase")
+    for i, (s0, T) in enumerate(hz):
+        _num(f"optim.horizons[{i}]", T, 0.0, lo_open=True)
+    _num("eval.T", out["eval"]["T"], 0.0, lo_open=True)
+    b = out["baseline"]
+    if b["method"] not in ("es", "none"):
+        raise ConfigError(f"baseline.method: expected 'es' or 'none', got {b['method']!r}")
+    _num("baseline.pairs", b["pairs"], 1, integer=True)
+    _num("baseline.sigma", b["sigma"], 0.0, lo_open=True)
+    _num("baseline.lr", b["lr"], 0.0, lo_open=True)
+    # the base config and the scenario spec must load
+    base_raw(out)
+    S.load_spec(sc["family"])
+    return out
+
+
+def base_raw(tc: dict, T: float | None = None) -> dict:
+    b = tc["base"]
+    over = list(b["set"]) + ([f"sim.T={T}"] if T is not None else [])
+    return load(b["preset"], surface=b["surface"], overrides=over)
+
+
+# ---------------------------------------------------------------------------------------------
+# cost
+
+def _raw_terms(m: Metrics, tc: dict, e_safe) -> dict:
+    tr = m.ise if tc["cost"]["tracking"] == "ise" else m.itae
+    peak = jnp.max(m.peak_e[:3], axis=0)
+    safety = jax.nn.softplus((peak - e_safe) / (0.1 * e_safe)) + m.diverged.astype(peak.dtype)
+    return {"position": jnp.sum(tr[:3], axis=0), "attitude": jnp.sum(tr[3:], axis=0),
+            "chatter": m.tv_rate, "effort": m.effort, "safety": safety}
+
+
+def make_cost(tc: dict, norm: dict) -> Callable:
+    """Per-scenario cost ``(metrics) -> (total (B,), terms)`` normalised by ``norm``."""
+    c = tc["cost"]
+
+    def cost(m: Metrics):
+        t = _raw_terms(m, tc, c["e_safe"])
+        terms = {
+            "position": t["position"] / norm["position"],
+            "attitude": t["attitude"] / norm["attitude"],
+            "chatter": jnp.mean(t["chatter"] / norm["chatter"][:, None], axis=0),
+            "effort": jnp.mean(t["effort"] / norm["effort"][:, None], axis=0),
+            "safety": t["safety"],
+        }
+        total = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]
+                 + c["w_chatter"] * terms["chatter"] + c["w_effort"] * terms["effort"]
+                 + c["w_safety"] * terms["safety"])
+        wt = c["w_position"] + c["w_attitude"]
+        terms["tracking"] = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]) / wt
+        return total, terms
+
+    return cost
+
+
+def normalizers(m: Metrics, tc: dict) -> dict:
+    """Means of the raw terms under the starting gains (never zero)."""
+    ok = ~np.asarray(m.diverged)
+    t = jax.tree.map(np.asarray, _raw_terms(m, tc, tc["cost"]["e_safe"]))
+    mean = lambda a: np.maximum(np.mean(a[..., ok], axis=-1), 1e-12)  # noqa: E731
+    return {"position": float(mean(t["position"])), "attitude": float(mean(t["attitude"])),
+            "chatter": mean(t["chatter"]), "effort": mean(t["effort"])}
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+
+
+@dataclasses.dataclass
+class Run:
+    """Everything one tuning run needs, built from a validated tuning config ``tc``."""
+
+    tc: dict
+    devices: list
+    log: Callable = print
+
+    def __post_init__(self):
+        tc = self.tc
+        self.params = R.make_params(tc["tune"]["params"], tc["tune"]["bounds"])
+        self.spec = S.load_spec(tc["scenarios"]["family"])
+        seed = tc["scenarios"]["seed"]
+        self.keys = {s: S.split_key(seed, s) for s in S.SPLITS}
+        self._cfgs, self._grads, self._evals, self._norms = {}, {}, {}, {}
+        self.ops = surrogates.make(tc["optim"]["surrogate"])
+        self.u0 = R.initial_u(self.cfg(tc["eval"]["T"]), self.params)
+
+    def cfg(self, T):
+        if T not in self._cfgs:
+            self._cfgs[T] = build(base_raw(self.tc, T))
+        return self._cfgs[T]
+
+    def _pad(self, n):
+        return math.ceil(n / len(self.devices)) * len(self.devices)
+
+    def scenarios(self, split, n, start=0):
+        return S.sample(self.keys[split], self.spec, n, start=start)
+
+    def evaluate(self, u, split, n, T) -> Metrics:
+        """Exact-controller metrics of ``n`` scenarios of ``split`` (numpy)."""
+        cfg = R.apply(self.cfg(T), self.params, u)
+        key = (split, n, T)
+        sc = self.scenarios(split, self._pad(n))
+        if key not in self._evals:
+            self._evals[key] = E.make_evaluator(self.cfg(T), sc, self.devices)
+        m = jax.tree.map(np.asarray, self._evals[key](cfg, sc))
+        return jax.tree.map(lambda a: a[..., :n], m)
+
+    def norm(self, split, n, T):
+        key = (split, n, T)
+        if key not in self._norms:
+            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T), self.tc)
+        return self._norms[key]
+
+    def cost_of(self, u, split, n, T) -> dict:
+        """Exact-controller cost terms (means, paper-normalised) of ``u`` on a split."""
+        m = self.evaluate(u, split, n, T)
+        total, terms = make_cost(self.tc, self.norm(split, n, T))(jax.tree.map(jnp.asarray, m))
+        return {"total": float(jnp.mean(total)), **{k: float(jnp.mean(v)) for k, v in terms.items()}}
+
+    def horizon(self, step):
+        return [T for s0, T in self.tc["optim"]["horizons"] if step >= s0][-1]
+
+    def train_batch(self, step):
+        sc = self.tc["scenarios"]
+        b = self._pad(sc["batch"])
+        return self.scenarios("train", b, start=(step // sc["reuse"]) * b)
+
+    def value_and_grad(self, u, step):
+        """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``."""
+        T = self.horizon(step)
+        sc = self.train_batch(step)
+        norm = self.norm("train", self._pad(self.tc["scenarios"]["batch"]), T)
+        cost = make_cost(self.tc, norm)
+        base = dataclasses.replace(self.cfg(T), ops=self.ops)
+        if self.tc["optim"]["gradient"] == "forward":
+            return self._forward_mode(u, base, sc, cost, T)
+        if T not in self._grads:
+            self._grads[T] = E.make_value_and_grad(base, sc, self.devices, cost, has_aux=True)
+        cfg, pull = jax.vjp(lambda uu: R.apply(base, self.params, uu), u)
+        (loss, terms), g_cfg = self._grads[T](cfg, sc)
+        (g_u,) = pull(g_cfg)
+        return loss, terms, g_u
+
+    def _forward_mode(self, u, base, sc, cost, T):
+        """Forward-mode sensitivities (``jax.jacfwd``: one JVP per tuned scalar, the DiffTune way)."""
+        key = ("fwd", T)
+        if key not in self._grads:
+            def loss(uu, s):
+                m = rollout(S.apply(R.apply(base, self.params, uu), s), store=False).metrics
+                total, terms = cost(m)
+                return jnp.mean(total), jax.tree.map(jnp.mean, terms)
+
+            def vg(uu, s):
+                (val, terms) = loss(uu, s)
+                jac = jax.jacfwd(lambda v: loss(v, s)[0])(uu)
+                return val, terms, jac
+
+            self._grads[key] = jax.jit(vg)
+        return self._grads[key](u, sc)
+
+
+def make_optimizer(tc: dict):
+    o = tc["optim"]
+    warm = max(1, o["warmup"])
+    sched = optax.warmup_cosine_decay_schedule(0.0, o["lr"], warm, max(o["steps"], warm + 1),
+                                               end_value=0.1 * o["lr"])
+    inner = optax.chain(optax.clip_by_global_norm(o["clip"]), optax.adam(sched))
+    return optax.apply_if_finite(inner, max_consecutive_errors=o["steps"] + 1)
+
+
+HISTORY = ["step", "horizon", "loss", "tracking", "position", "attitude", "chatter", "effort",
+           "safety", "grad_norm", "skipped", "val_total", "val_tracking", "val_chatter", "wall_s"]
+
+
+def _flat(u: dict, params) -> dict:
+    return {p.name: np.asarray(R.from_u(u[p.name], p)) for p in params}
+
+
+def train(run: Run, out: Path, resume: bool = False, progress: Callable | None = None) -> dict:
+    """Run (or continue) the gradient-based tuning; returns the state of the best-on-validation
+    gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``."""
+    tc, params = run.tc, run.params
+    o = tc["optim"]
+    opt = make_optimizer(tc)
+    u = run.u0
+    state = opt.init(u)
+    start, history, best = 0, [], None
+    gains_hist = []
+    ck = out / "checkpoint.npz"
+    if resume and ck.exists():
+        z = np.load(ck, allow_pickle=False)
+        start = int(z["step"])
+        u = {p.name: jnp.asarray(z[f"u.{p.name}"]) for p in params}
+        leaves, treedef = jax.tree.flatten(state)
+        state = jax.tree.unflatten(treedef, [jnp.asarray(z[f"opt.{i}"]).astype(leaf.dtype)
+                                             for i, leaf in enumerate(leaves)])
+        best = json.loads(str(z["best"]))
+        if best is not None:
+            best["u"] = {k: jnp.asarray(np.asarray(v)) for k, v in best["u"].items()}
+        history = json.loads(str(z["history"]))
+        gains_hist = json.loads(str(z["gains_history"]))
+        run.log(f"resuming at step {start} from {ck}")
+    t0 = time.perf_counter() - (history[-1]["wall_s"] if history else 0.0)
+    n_val = tc["scenarios"]["val"]
+    T_eval = tc["eval"]["T"]
+    for step in range(start, o["steps"]):
+        loss, terms, g = run.value_and_grad(u, step)
+        gnorm = float(optax.global_norm(g))
+        updates, state = opt.update(g, state, u)
+        u = optax.apply_updates(u, updates)
+        skipped = int(state.total_notfinite)
+        row = {"step": step + 1, "horizon": run.horizon(step), "loss": float(loss),
+               **{k: float(terms[k]) for k in ("tracking", "position", "attitude", "chatter",
+                                                "effort", "safety")},
+               "grad_norm": gnorm, "skipped": skipped, "val_total": None, "val_tracking": None,
+               "val_chatter": None}
+        if (step + 1) % o["val_every"] == 0 or step + 1 == o["steps"]:
+            v = run.cost_of(u, "val", n_val, T_eval)
+            row.update(val_total=v["total"], val_tracking=v["tracking"], val_chatter=v["chatter"])
+            if best is None or v["total"] < best["val"]["total"]:
+                best = {"step": step + 1, "val": v, "u": {k: np.asarray(a).tolist() for k, a in u.items()}}
+        row["wall_s"] = time.perf_counter() - t0
+        history.append(row)
+        gains_hist.append({k: v.tolist() for k, v in _flat(u, params).items()})
+        if progress is not None:
+            progress(row, o["steps"])
+        if step + 1 >= 10 and skipped > o["max_skip_share"] * (step + 1):
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+            raise TuningError(f"stopped at step {step + 1}: {skipped} of {step + 1} steps had a "
+                              f"non-finite gradient (more than optim.max_skip_share = "
+                              f"{o['max_skip_share']}); try a smaller optim.lr or the 'smooth' surrogate")
+        if (step + 1) % o["checkpoint_every"] == 0 or step + 1 == o["steps"]:
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+    _write_history(out / "history.csv", history)
+    write_npz(out / "gains_history.npz", **{k: np.asarray([h[k] for h in gains_hist])
+                                            for k in gains_hist[0]} if gains_hist else {})
+    best = best or {"step": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval),
+                    "u": {k: np.asarray(a).tolist() for k, a in run.u0.items()}}
+    return {"u": {k: jnp.asarray(np.asarray(v), run.u0[k].dtype) for k, v in best["u"].items()},
+            "step": best["step"], "val": best["val"], "final_u": u, "history": history}
+
+
+def _checkpoint(path, step, u, state, best, history, gains_hist):
+    leaves = jax.tree.leaves(state)
+    arrays = {"step": np.asarray(step), **{f"u.{k}": np.asarray(v) for k, v in u.items()},
+              **{f"opt.{i}": np.asarray(a) for i, a in enumerate(leaves)},
+              "best": np.asarray(json.dumps(best)), "history": np.asarray(json.dumps(history)),
+              "gains_history": np.asarray(json.dumps(gains_hist))}
+    write_npz(path, **arrays)
+
+
+def _write_history(path, history):
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=HISTORY, lineterminator="\n")
+    w.writeheader()
+    for r in history:
+        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in HISTORY})
+    atomic_write(path, buf.getvalue())
+
+
+# ---------------------------------------------------------------------------------------------
+# gradient-free baseline
+
+
+def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict:
+    """Antithetic evolution strategies on the same unconstrained parameters with the exact
+    controller, spending ``budget`` scenario-rollouts (the gradient run's count): each iteration
+    evaluates ``2 * pairs`` perturbations on one training minibatch. Best on validation is kept."""
+    tc = run.tc
+    b = tc["baseline"]
+    sc_cfg = tc["scenarios"]
+    batch = run._pad(sc_cfg["batch"])
+    per_iter = 2 * b["pairs"] * batch
+    iters = max(1, budget // per_iter)
+    flat0, unravel = jax.flatten_util.ravel_pytree(run.u0)
+    x = np.asarray(flat0, np.float64)
+    opt = optax.adam(b["lr"])
+    state = opt.init(jnp.asarray(x))
+    rng = np.random.default_rng(tc["scenarios"]["seed"] + 12345)
+    T = run.horizon(tc["optim"]["steps"] - 1)
+    best = None
+    n_val, T_eval = sc_cfg["val"], tc["eval"]["T"]
+    for it in range(iters):
+        start = it * batch
+        eps = rng.standard_normal((b["pairs"], x.size))
+        f = []
+        for sgn in (1.0, -1.0):
+            for e in eps:
+                uu = unravel(jnp.asarray(x + sgn * b["sigma"] * e, flat0.dtype))
+                f.append(_train_cost(run, uu, T, start, batch))
+        f = np.asarray(f)
+        fp, fm = f[:b["pairs"]], f[b["pairs"]:]
+        g = ((fp - fm)[:, None] * eps).sum(0) / (2 * b["sigma"] * b["pairs"])
+        upd, state = opt.update(jnp.asarray(g), state)
+        x = x + np.asarray(upd)
+        if (it + 1) % max(1, iters // 4) == 0 or it + 1 == iters:
+            v = run.cost_of(unravel(jnp.asarray(x, flat0.dtype)), "val", n_val, T_eval)
+            if best is None or v["total"] < best["val"]["total"]:
+                best = {"iter": it + 1, "val": v, "x": x.copy()}
+        if progress is not None:
+            progress(it + 1, iters)
+    return {"u": unravel(jnp.asarray(best["x"], flat0.dtype)), "iters": iters,
+            "rollouts": iters * per_iter, "val": best["val"]}
+
+
+def _train_cost(run: Run, u, T, start, batch):
+    key = ("es", T, batch)
+    sc = run.scenarios("train", batch, start=start)
+    if key not in run._evals:
+        run._evals[key] = E.make_evaluator(run.cfg(T), sc, run.devices)
+    m = run._evals[key](R.apply(run.cfg(T), run.params, u), sc)
+    total, _ = make_cost(run.tc, run.norm("train", batch, T))(m)
+    return float(jnp.mean(total))
+
+
+# ---------------------------------------------------------------------------------------------
+# held-out comparison
+
+def heldout(run: Run, candidates: dict) -> dict:
+    """Exact-controller metrics on the test split: per candidate, mean and 95th percentile of the
+    tracking cost (paper = 1), chattering (paper = 1), effort (paper = 1) and position convergence
+    time, and the failure rate."""
+    n, T = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
+    norm = run.norm("test", n, T)
+    cost = make_cost(run.tc, norm)
+    out = {}
+    for name, u in candidates.items():
+        m = run.evaluate(u, "test", n, T)
+        _, terms = cost(jax.tree.map(jnp.asarray, m))
+        terms = jax.tree.map(np.asarray, terms)
+        ok = ~np.asarray(m.diverged)
+        conv = np.where(np.asarray(m.converged)[:3].all(0), np.asarray(m.conv_time)[:3].max(0), np.nan)
+        row = {"failure_rate": float(1 - ok.mean())}
+        for k in ("tracking", "chatter", "effort"):
+            v = terms[k][ok]
+            row[k] = {"mean": float(v.mean()) if v.size else None,
+                      "p95": float(np.percentile(v, 95)) if v.size else None}
+        c = conv[ok & np.isfinite(conv)]
+        row["conv_time"] = {"mean": float(c.mean()) if c.size else None,
+                            "p95": float(np.percentile(c, 95)) if c.size else None,
+                            "converged_share": float(np.isfinite(conv[ok]).mean()) if ok.any() else None}
+        out[name] = row
+    return out
+
+
+def heldout_markdown(table: dict, n: int, T: float) -> str:
+    f = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
+    lines = [f"Held-out comparison: {n} `test` scenarios, {T:g} s, exact controller. Tracking, "
+             "chattering and effort are normalised by the paper gains' means on the same scenarios "
+             "(paper = 1.000); convergence time is the last position channel's, over scenarios "
+             "whose x, y, z all settle.", "",
+             "| gains | tracking mean | tracking p95 | chattering mean | chattering p95 | effort mean "
+             "| conv. time mean (s) | conv. time p95 (s) | failure rate |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in table.items():
+        lines.append(f"| {name} | {f(r['tracking']['mean'])} | {f(r['tracking']['p95'])} | "
+                     f"{f(r['chatter']['mean'])} | {f(r['chatter']['p95'])} | {f(r['effort']['mean'])} | "
+                     f"{f(r['conv_time']['mean'])} | {f(r['conv_time']['p95'])} | "
+                     f"{r['failure_rate']:.2%} |")
+    return "\n".join(lines) + "\n"
+
+
+def gains_toml(run: Run, u: dict, note: str) -> str:
+    """A gains file (``--gains``) holding every gain of the tuned config."""
+    cfg = R.apply(run.cfg(run.tc["eval"]["T"]), run.params, u)
+    gains = {k: [float(v) for v in np.asarray(getattr(cfg.gains, k))]
+             for k in cfg.gains.__dataclass_fields__}
+    out = {"gains": gains}
+    if "wn" in [p.name for p in run.params]:
+        out["command_filter"] = {"wn": float(np.asarray(cfg.wn))}
+    out["meta"] = {"surface": run.tc["base"]["surface"], "note": note}
+    return toml_dumps(out)
