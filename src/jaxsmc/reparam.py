@@ -76,8 +76,10 @@ def from_u(u, p: Param):
     """Unconstrained → bounded value (same shape)."""
     s = jax.nn.sigmoid(u)
     if p.kind == "sigmoid":
-        return p.lo + (p.hi - p.lo) * s
-    return jnp.exp(np.log(p.lo) + (np.log(p.hi) - np.log(p.lo)) * s)
+        v = p.lo + (p.hi - p.lo) * s
+    else:
+        v = jnp.exp(np.log(p.lo) + (np.log(p.hi) - np.log(p.lo)) * s)
+    return jnp.clip(v, p.lo, p.hi)  # exp(log lo) may round a hair below lo
 
 
 def to_u(v, p: Param):

@@ -326,7 +326,7 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     T_eval = tc["eval"]["T"]
     for step in range(start, o["steps"]):
         loss, terms, g = run.value_and_grad(u, step)
-        gnorm = float(optax.global_norm(g))
+        gnorm = float(optax.tree.norm(g))
         updates, state = opt.update(g, state, u)
         u = optax.apply_updates(u, updates)
         skipped = int(state.total_notfinite)
@@ -343,15 +343,17 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
         row["wall_s"] = time.perf_counter() - t0
         history.append(row)
         gains_hist.append({k: v.tolist() for k, v in _flat(u, params).items()})
+        if (step + 1) % o["checkpoint_every"] == 0 or step + 1 == o["steps"]:
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+            _write_history(out / "history.csv", history)
         if progress is not None:
             progress(row, o["steps"])
         if step + 1 >= 10 and skipped > o["max_skip_share"] * (step + 1):
             _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+            _write_history(out / "history.csv", history)
             raise TuningError(f"stopped at step {step + 1}: {skipped} of {step + 1} steps had a "
                               f"non-finite gradient (more than optim.max_skip_share = "
                               f"{o['max_skip_share']}); try a smaller optim.lr or the 'smooth' surrogate")
-        if (step + 1) % o["checkpoint_every"] == 0 or step + 1 == o["steps"]:
-            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
     _write_history(out / "history.csv", history)
     write_npz(out / "gains_history.npz", **{k: np.asarray([h[k] for h in gains_hist])
                                             for k in gains_hist[0]} if gains_hist else {})

@@ -1,0 +1,240 @@
+"""Gain tuning: reparameterisation, surrogate gradients, the optimiser loop, runs that survive."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import jaxsmc
+from jaxsmc import reparam as R
+from jaxsmc import scenarios as S
+from jaxsmc import surrogates
+from jaxsmc import tuning as TU
+from jaxsmc.config import ConfigError
+
+
+def test_reparam_round_trips_and_respects_bounds():
+    params = R.make_params(["lam1", "gam1", "lam_t", "wn"], {"lam1": [2.0, 300.0]})
+    rng = np.random.default_rng(0)
+    for p in params:
+        v = rng.uniform(p.lo, p.hi, 6) if p.name != "wn" else np.array(rng.uniform(p.lo, p.hi))
+        u = R.to_u(v, p)
+        np.testing.assert_allclose(np.asarray(R.from_u(jnp.asarray(u), p)), v, rtol=1e-10)
+        ext = np.asarray(R.from_u(jnp.array([-40.0, -5.0, 0.0, 5.0, 40.0]), p))
+        assert np.all(ext >= p.lo) and np.all(ext <= p.hi)
+    with pytest.raises(ConfigError, match="strictly inside"):
+        R.to_u(np.full(6, 300.0), params[0])
+
+
+@pytest.mark.parametrize("names,bounds,needle", [
+    (["lam9"], {}, "'lam9' is not a tunable gain"),
+    (["lam1"], {"lam1": [5.0, 5.0]}, "low 5 must be below high 5"),
+    (["gam1"], {"gam1": [0.2, 1.2]}, "exponent must stay in (0, 1)"),
+    (["eps"], {"eps": [-1.0, 3.0]}, "gain must stay positive"),
+    (["lam1"], {"tau": [1.0, 2.0]}, "'tau' is not among tune.params"),
+])
+def test_bad_parameter_specs(names, bounds, needle):
+    with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        R.make_params(names, bounds)
+
+
+def test_bad_tuning_config():
+    with pytest.raises(ConfigError, match="optim.lr: must be > 0"):
+        TU.validate({"optim": {"lr": 0.0}})
+    with pytest.raises(ConfigError, match="unknown key optim.'learning_rate'"):
+        TU.validate({"optim": {"learning_rate": 0.1}})
+    with pytest.raises(ConfigError, match="optim.horizons: steps must start at 0"):
+        TU.validate({"optim": {"horizons": [[3, 1.0]]}})
+
+
+@pytest.mark.parametrize("mode", ["ste", "smooth"])
+def test_surrogate_gradients_are_finite_at_zero(mode):
+    ops = surrogates.make(mode)
+    z = jnp.zeros((6,))
+    for a in (0.5, 0.8, 0.95):
+        g = jax.grad(lambda x: jnp.sum(ops.sig(x, a)))(z)
+        ga = jax.grad(lambda aa: jnp.sum(ops.sig(z, aa)))(jnp.full((6,), a))
+        assert np.all(np.isfinite(g)) and np.all(g > 0) and np.all(np.isfinite(ga))
+    g = jax.grad(lambda x: jnp.sum(ops.sign(x)))(z)
+    np.testing.assert_allclose(np.asarray(g), 1.0 / np.asarray(surrogates.DEFAULT_PHI), rtol=1e-6)
+    # exact mode: subgradient 0, still finite
+    assert np.all(np.isfinite(jax.grad(lambda x: jnp.sum(surrogates.EXACT.sig(x, 0.5)))(z)))
+
+
+@pytest.mark.parametrize("mode", ["exact", "ste", "smooth"])
+def test_controller_gradient_at_equilibrium_is_finite(mode):
+    """At hover with e = ė = S = 0 the gradient of U with respect to every gain is finite."""
+    raw = jaxsmc.config.apply_overrides(jaxsmc.load("paper"), {
+        "reference.kind": "hover", "reference.target": [0, 0, 1.0], "disturbance.amplitude": 0.0,
+        "sim.x0": [0, 0, 0, 0, 1.0, 0, 0, 0, 0, 0, 0, 0]})
+    cfg = dataclasses.replace(jaxsmc.build(jaxsmc.config.validate(raw), np.float64),
+                              ops=surrogates.make(mode))
+    ctrl = jaxsmc.Cascade("itsmc", ops=cfg.ops)
+
+    def U(gains):
+        p = dataclasses.replace(cfg.controller_params(), gains=gains)
+        cs = ctrl.init(cfg.x0, 0.0, cfg.reference, p)
+        _, cs, _ = ctrl.step(cs, cfg.x0, 0.0, cfg.reference, p, 1e-3)
+        return jnp.sum(ctrl.step(cs, cfg.x0, 1e-3, cfg.reference, p, 1e-3)[0] ** 2)
+
+    g = jax.grad(U)(cfg.gains)
+    assert all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree.leaves(g))
+
+
+def _tiny(**over):
+    tc = TU.default_config()
+    tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.3]], warmup=1)
+    tc["scenarios"].update(batch=4, val=4, test=4)
+    tc["eval"]["T"] = 0.5
+    tc["baseline"]["pairs"] = 1
+    for sec, d in over.items():
+        tc[sec].update(d)
+    return TU.validate(tc)
+
+
+def test_smooth_gradient_matches_central_differences():
+    """float64, short horizon, smooth surrogate: AD gradient in u equals central differences."""
+    jax.config.update("jax_enable_x64", True)
+    tc = _tiny(optim={"surrogate": "smooth", "horizons": [[0, 0.2]]})
+    run = TU.Run(tc, jax.devices()[:1])
+    T = 0.2
+    base = dataclasses.replace(run.cfg(T), ops=run.ops)
+    sc = run.train_batch(0)
+    cost = TU.make_cost(tc, run.norm("train", run._pad(4), T))
+
+    @jax.jit
+    def loss(u):
+        m = jaxsmc.rollout(S.apply(R.apply(base, run.params, u), sc), store=False).metrics
+        return jnp.mean(cost(m)[0])
+
+    u0 = run.u0
+    g = jax.grad(loss)(u0)
+    flat, unravel = jax.flatten_util.ravel_pytree(u0)
+    gflat = np.asarray(jax.flatten_util.ravel_pytree(g)[0])
+    h = 1e-5
+    fd = np.array([(loss(unravel(flat.at[i].add(h))) - loss(unravel(flat.at[i].add(-h)))) / (2 * h)
+                   for i in range(flat.size)])
+    scale = np.max(np.abs(gflat))
+    big = np.abs(fd) > 1e-6 * scale
+    assert big.sum() >= 24  # most parameters matter over 0.2 s
+    np.testing.assert_allclose(gflat[big], fd[big], rtol=1e-4)
+    np.testing.assert_allclose(gflat[~big], fd[~big], atol=1e-6 * scale)
+
+
+@pytest.mark.parametrize("family", [f if f == "mixed" else pytest.param(f, marks=pytest.mark.slow)
+                                    for f in ["mixed", *S.FAMILIES]])
+def test_surrogate_gradients_finite_for_every_family(family):
+    tc = _tiny(scenarios={"family": family})
+    run = TU.Run(tc, jax.devices()[:2])
+    loss, terms, g = run.value_and_grad(run.u0, 0)
+    assert np.isfinite(float(loss))
+    assert all(bool(jnp.all(jnp.isfinite(a))) for a in jax.tree.leaves(g))
+
+
+def test_toy_double_integrator_super_twisting_tuning_reduces_cost():
+    """ẍ = u + d, S = ẋ + c x, u = -c ẋ - k1 sig(S)^½ + v, v̇ = -k2 sign(S): tune log k1, log k2."""
+    ops = surrogates.make("ste", phi=(0.05,), delta=(0.01,))
+    dt, n, c = 1e-3, 1500, 3.0
+
+    def cost(logk):
+        k1, k2 = jnp.exp(logk)
+
+        def step(s, i):
+            x, xd, v, J, up = s
+            S_ = xd + c * x
+            u = -c * xd - k1 * ops.sig(S_[None], 0.5)[0] + v
+            d = 0.8 * jnp.sin(2.0 * i * dt)
+            return (x + dt * xd, xd + dt * (u + d), v - dt * k2 * ops.sign(S_[None])[0],
+                    J + dt * x * x + 1e-4 * jnp.abs(u - up), u), None
+
+        s0 = (jnp.float64(1.0), jnp.float64(0.0), jnp.float64(0.0), jnp.float64(0.0), jnp.float64(0.0))
+        return jax.lax.scan(step, s0, jnp.arange(n))[0][3]
+
+    vg = jax.jit(jax.value_and_grad(cost))
+    logk = jnp.log(jnp.array([0.5, 0.5]))
+    opt = optax.adam(0.1)
+    st = opt.init(logk)
+    first, _ = vg(logk)
+    for _ in range(40):
+        val, g = vg(logk)
+        upd, st = opt.update(g, st)
+        logk = optax.apply_updates(logk, upd)
+    assert float(vg(logk)[0]) < 0.6 * float(first)
+
+
+def test_nonfinite_steps_are_skipped_counted_and_stop_the_run(tmp_path):
+    opt = TU.make_optimizer(_tiny())
+    u = {"a": jnp.ones(3)}
+    st = opt.init(u)
+    upd, st = opt.update({"a": jnp.array([jnp.nan, 1.0, 1.0])}, st, u)
+    assert int(st.total_notfinite) == 1 and np.all(np.asarray(upd["a"]) == 0)
+    tc = _tiny(optim={"steps": 12, "val_every": 12, "checkpoint_every": 12})
+    run = TU.Run(tc, jax.devices()[:1])
+    nan = lambda u, step: (jnp.float32(1.0), {k: 1.0 for k in ("tracking", "position", "attitude",  # noqa: E731
+                                                              "chatter", "effort", "safety")},
+                           jax.tree.map(lambda a: a * jnp.nan, u))
+    run.value_and_grad = nan
+    with pytest.raises(TU.TuningError, match="non-finite gradient"):
+        TU.train(run, tmp_path)
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    tc = _tiny()
+    a = TU.train(TU.Run(tc, jax.devices()[:2]), tmp_path / "a")
+
+    def stop_at_2(row, total):
+        if row["step"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        TU.train(TU.Run(tc, jax.devices()[:2]), tmp_path / "b", progress=stop_at_2)
+    b = TU.train(TU.Run(tc, jax.devices()[:2]), tmp_path / "b", resume=True)
+    for k in a["final_u"]:
+        np.testing.assert_array_equal(np.asarray(a["final_u"][k]), np.asarray(b["final_u"][k]))
+        np.testing.assert_array_equal(np.asarray(a["u"][k]), np.asarray(b["u"][k]))
+    assert [h["loss"] for h in a["history"]] == [h["loss"] for h in b["history"]]
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "jaxsmc.cli", *args], capture_output=True, text=True)
+
+
+def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
+    from jaxsmc.io import toml_dumps
+
+    cfgf = tmp_path / "tiny.toml"
+    cfgf.write_text(toml_dumps(_tiny()))
+    out = tmp_path / "run"
+    p = _cli("tune", "--config", str(cfgf), "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    for f in ("config.toml", "history.csv", "checkpoint.npz", "gains.toml", "gains_es.toml",
+              "heldout.json", "report.md", "fig_loss.png", "fig_gains.png"):
+        assert (out / f).exists(), f
+    table = json.loads((out / "heldout.json").read_text())
+    assert set(table) == {"paper", "tuned (gradient)", "ES baseline"}
+    assert table["paper"]["tracking"]["mean"] == pytest.approx(1.0, rel=1e-5)
+    g = str(out / "gains.toml")
+    for cmd in (["simulate", "--no-figures"], ["compare"], ["evaluate", "--scenarios", "4", "--replays", "0"]):
+        p = _cli(*cmd, "--gains", g, "--set", "sim.T=0.2", "--out", str(tmp_path / cmd[0]))
+        assert p.returncode == 0, (cmd, p.stderr)
+    # resume with another config is refused; an existing run is not overwritten
+    other = tmp_path / "other.toml"
+    other.write_text(toml_dumps(_tiny(optim={"lr": 0.01})))
+    p = _cli("tune", "--config", str(other), "--resume", str(out))
+    assert p.returncode == 2 and "another config" in p.stderr
+    p = _cli("tune", "--config", str(cfgf), "--out", str(out))
+    assert p.returncode == 2 and "--resume" in p.stderr
+
+
+def test_tuning_folder_default_is_the_packaged_default():
+    from pathlib import Path
+    import tomllib
+
+    here = Path(__file__).parents[1] / "tuning" / "default.toml"
+    assert TU.validate(tomllib.loads(here.read_text())) == TU.default_config()

@@ -1,0 +1,36 @@
+"""Helpers shared by the tuning scripts: load a tuning config, shrink it for --quick, run it."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+HERE = Path(__file__).parent
+
+
+def load(name: str = "default.toml") -> dict:
+    return tomllib.loads((HERE / name).read_text())
+
+
+def quick(tc: dict) -> dict:
+    tc = copy.deepcopy(tc)
+    tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.5]], warmup=1)
+    tc["scenarios"].update(batch=4, val=8, test=16)
+    tc["eval"] = {"T": 2.0}
+    tc["baseline"]["pairs"] = 1
+    return tc
+
+
+def tune(tc: dict, out: Path) -> Path:
+    """Write ``tc`` to ``out/tune.toml`` and run ``jaxsmc tune`` on it; returns ``out``."""
+    from jaxsmc.io import toml_dumps
+
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = out / "tune.toml"
+    cfg.write_text(toml_dumps(tc))
+    subprocess.run([sys.executable, "-m", "jaxsmc.cli", "tune", "--config", str(cfg), "--out",
+                    str(out / "run")], check=True)
+    return out / "run"
