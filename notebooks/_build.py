@@ -1,0 +1,230 @@
+"""Build the notebooks from their cell sources (run: python notebooks/_build.py; then execute them
+with `python -m jaxsmc.notebooks` or the test). Cells are plain strings below so diffs stay readable."""
+
+from pathlib import Path
+
+import nbformat
+
+HERE = Path(__file__).parent
+
+SETUP = '''import os
+SMALL = os.environ.get("JAXSMC_NOTEBOOK_SIZE") == "ci"   # CI runs a small version
+import jax
+from jaxsmc.evaluate import configure_cpu_devices
+try:
+    configure_cpu_devices()          # one XLA CPU device per core (before JAX starts)
+except RuntimeError:
+    pass
+import numpy as np, matplotlib.pyplot as plt
+from IPython.display import Image, Markdown, display
+import jaxsmc'''
+
+NB = {
+"01_reproduce_paper": [
+("md", """# 01 — Reproduce the paper
+
+The three controllers of the paper (ASTITSMC, ASTLSMC, ASTTSMC) on the `paper` preset: the figures
+(a)–(f) plus the inputs, and the comparison table. The paper's text is garbled in places; jaxsmc
+fixes one reading (`docs/reading.md`). Two choices matter most here:
+
+* **initial state** `(1, −1, 1, 0, 0, 0, 1, −1, 1, 0, 0, 0)` read literally in the order
+  (x, ẋ, y, ẏ, z, ż, φ, φ̇, θ, θ̇, ψ, ψ̇): the vehicle starts tilted by 1 rad in roll and pitch;
+* **command filter**: the paper does not say how φ̇d, φ̈d, θ̇d, θ̈d are obtained; jaxsmc uses a
+  critically damped second-order filter with ωn = 200 rad/s."""),
+("code", SETUP),
+("code", '''from jaxsmc import experiment, plots
+T = 4.0 if SMALL else 20.0
+raw = jaxsmc.load("paper", overrides=[f"sim.T={T}"])
+results = experiment.compare(raw)
+for name, r in results.items():
+    m = r["metrics"]
+    print(f"{name}: " + (f"diverged at t = {m['t_div']:.3f} s" if m["diverged"] else
+          "position settles by " + ", ".join(f"{c} {m['errors'][c]['conv_time']}" for c in "xyz")))'''),
+("code", '''out = "out_01"
+first = next(iter(results.values()))
+paths = plots.figures(results, {"t": first["t"], "r": first["r"]}, out)
+for p in paths:
+    display(Image(filename=str(p), width=560))'''),
+("code", '''experiment.write_tables(results, out, T)
+display(Markdown(open(f"{out}/table.md").read()))'''),
+("md", """## What the paper claims and what the simulation shows
+
+The paper claims ASTITSMC converges fastest (position error ≈ 0 from about 0.6 s), ASTTSMC next
+(≈ 1.2 s), ASTLSMC last (≈ 1.98 s). Under this reading ASTITSMC settles by about 0.71 s and ASTTSMC
+by about 2.0 s, while ASTLSMC with the printed gains diverges at 0.259 s: the divergence is detected,
+reported with its time, and its curves end there."""),
+("code", '''# the command filter bandwidth matters: much lower values destabilise the paper loop
+for wn in (200.0, 50.0, 20.0):
+    m = experiment.run(jaxsmc.load("paper", overrides=[f"sim.T={T}", f"command_filter.wn={wn}"]))["metrics"]
+    print(f"wn = {wn:5.0f} rad/s: " + (f"diverged at {m['t_div']:.3f} s" if m["diverged"] else
+          f"y RMSE {m['errors']['y']['rmse']:.4f} m"))'''),
+],
+"02_monte_carlo": [
+("md", """# 02 — Monte Carlo over disturbance scenarios
+
+Thousands of scenarios drawn from a PRNG key, evaluated in one sharded, chunked batch: the metrics
+as distributions, the failure rate, a worst-case replay, and how the result changes with the size
+of the disturbance."""),
+("code", SETUP),
+("code", '''from jaxsmc import evaluate as E, scenarios as S, summary as SM, plots, experiment
+N = 64 if SMALL else 4096
+T = 3.0 if SMALL else 20.0
+raw = jaxsmc.load("paper", overrides=[f"sim.T={T}"])
+cfg = jaxsmc.build(raw)
+spec = S.load_spec("mixed")
+print(spec)
+scen, met = E.evaluate(cfg, spec, n=N, seed=0, split="test")
+summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
+print(f"{summ['n']} scenarios on {len(jax.devices())} device(s), failure rate {summ['failure_rate']:.1%}")
+display(Markdown(SM.to_markdown(summ).split("## Diverged")[0][:3000]))'''),
+("code", '''cols = {**S.table(scen), **SM.columns(met)}
+for p in plots.evaluation_figures(cols, summ, "out_02"):
+    display(Image(filename=str(p), width=700))'''),
+("code", '''# replay the worst scenario by its index: same parameters, full trajectory
+worst = int(np.argmax(cols["rmse.position"]))
+run = experiment.run(raw, S.sample(S.split_key(0, "test"), spec, 1, start=worst))
+display(Image(filename=str(plots.replay_figure({f"#{worst}": run}, "out_02")), width=600))'''),
+("md", "## How the result changes with the disturbance size"),
+("code", '''rows = []
+n = 32 if SMALL else 1024
+for lo, hi in ((0.0, 1.0), (1.0, 3.0), (3.0, 6.0), (6.0, 12.0)):
+    sp = S.validate_spec({"paper": {"amplitude": [lo, hi]}, "initial": {"angle": [-0.1, 0.1]}})
+    sc, m = E.evaluate(cfg, sp, n=n, seed=1, split="test")
+    s = SM.summarize(m, np.asarray(sc.index), np.asarray(sc.seed))
+    rows.append((f"{lo}-{hi}", s["failure_rate"], s["metrics"]["rmse.position"]["p50"], s["metrics"]["rmse.position"]["p95"]))
+for r in rows:
+    print("amplitude %-8s failure %5.1f%%  position RMSE p50 %s  p95 %s" % (r[0], 100 * r[1], r[2], r[3]))'''),
+],
+"03_tune_gains": [
+("md", """# 03 — Tune the gains with an optax loop
+
+Every piece written out: the loss (paper-normalised tracking + chattering through the closed loop,
+with straight-through surrogate gradients), the gradient, the update. Then the held-out comparison
+with the exact controller, and the tracking-versus-chattering trade-off."""),
+("code", SETUP),
+("code", '''import dataclasses, jax.numpy as jnp, optax
+from jaxsmc import scenarios as S, reparam as R, surrogates, tuning as TU
+T_train = 1.0 if SMALL else 3.0
+raw = jaxsmc.load("paper", overrides=[f"sim.T={T_train}"])
+cfg = jaxsmc.build(raw)
+params = R.make_params(["lam1", "lam2", "eps", "tau"])
+u0 = R.initial_u(cfg, params)
+spec = S.load_spec("mixed")
+train = S.sample(S.split_key(0, "train"), spec, 16)
+ste = dataclasses.replace(cfg, ops=surrogates.make("ste"))
+
+def metrics(c, sc):
+    return jaxsmc.rollout(S.apply(c, sc), store=False, checkpoint=0).metrics
+
+m0 = metrics(cfg, train)          # exact controller, paper gains: the normalisers
+P0 = jnp.mean(jnp.sum(m0.ise[:3], 0)); C0 = jnp.mean(jnp.sum(m0.tv_rate, 0))
+
+def loss(u, w_chatter=0.3):
+    m = metrics(R.apply(ste, params, u), train)
+    tracking = jnp.mean(jnp.sum(m.ise[:3], 0)) / P0
+    chatter = jnp.mean(jnp.sum(m.tv_rate, 0)) / C0
+    return tracking + w_chatter * chatter, (tracking, chatter)
+
+value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))'''),
+("code", '''opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.1))
+u, state = u0, opt.init(u0)
+hist = []
+for step in range(3 if SMALL else 40):
+    (val, (tr, ch)), g = value_and_grad(u)
+    updates, state = opt.update(g, state, u)
+    u = optax.apply_updates(u, updates)
+    hist.append((float(val), float(tr), float(ch)))
+    if step % 5 == 0:
+        print(f"step {step:2d} loss {float(val):.4f} tracking {float(tr):.3f} chattering {float(ch):.3f}")
+plt.plot(np.array(hist)); plt.legend(["loss", "tracking", "chattering"]); plt.xlabel("step"); plt.show()
+print({k: np.round(np.asarray(v), 2) for k, v in R.values(u, params).items()})'''),
+("md", "## Held-out comparison with the exact controller"),
+("code", '''from jaxsmc import evaluate as E
+T_test = 3.0 if SMALL else 20.0
+cfg_t = jaxsmc.build(jaxsmc.load("paper", overrides=[f"sim.T={T_test}"]))
+test = S.sample(S.split_key(0, "test"), spec, 32 if SMALL else 256)
+run = E.make_evaluator(cfg_t, test, jax.devices()[:1])
+rows = {}
+for name, uu in (("paper", u0), ("tuned", u)):
+    m = run(R.apply(cfg_t, params, uu), test)
+    rows[name] = (np.mean(np.sum(m.ise[:3], 0)), np.mean(np.sum(m.tv_rate, 0)), np.mean(m.diverged))
+for name, (tr, ch, f) in rows.items():
+    print(f"{name:6s} tracking {tr / rows['paper'][0]:.3f}  chattering {ch / rows['paper'][1]:.3f}  failures {f:.1%}")'''),
+("md", "## The trade-off: sweep the chattering weight"),
+("code", '''pts = []
+for w in ((0.0, 3.0) if SMALL else (0.0, 0.3, 1.0, 3.0)):
+    vg = jax.jit(jax.value_and_grad(lambda uu: loss(uu, w), has_aux=True))
+    uu, st = u0, opt.init(u0)
+    for _ in range(2 if SMALL else 25):
+        (_, aux), g = vg(uu)
+        upd, st = opt.update(g, st, uu)
+        uu = optax.apply_updates(uu, upd)
+    m = run(R.apply(cfg_t, params, uu), test)
+    pts.append((w, np.mean(np.sum(m.ise[:3], 0)) / rows["paper"][0], np.mean(np.sum(m.tv_rate, 0)) / rows["paper"][1]))
+p = np.array(pts)
+plt.plot(p[:, 2], p[:, 1], "o-"); plt.plot([1], [1], "k*", label="paper")
+for w, tr, ch in pts: plt.annotate(f"w={w:g}", (ch, tr))
+plt.xlabel("chattering (paper = 1)"); plt.ylabel("tracking (paper = 1)"); plt.legend(); plt.show()'''),
+],
+"04_new_controller": [
+("md", """# 04 — Add a sliding surface of your own
+
+A surface is one small class: `init` gives its memory at t = 0 and `__call__` returns the sliding
+variable S, the correction of the equivalent control (so that Ṡ = 0 on the nominal model) and the
+derivative of its memory. Here a **non-singular fast terminal surface**
+
+S = ė + α e + β sig(e)^γ,  a_eq correction = −(α + β γ max(|e|, e_floor)^(γ−1)) ė
+
+uses existing gains (`rho` as α, `beta`, `lam_t` as γ) and the surrogate-aware `ops.sig`, so it is
+differentiable and tunable like the built-in ones."""),
+("code", SETUP),
+("code", '''import jax.numpy as jnp
+from jaxsmc import surfaces
+from jaxsmc._math import spow
+
+class FastTSMC:
+    name = "fast_tsmc"
+
+    @staticmethod
+    def init(e, de, gains):
+        return ()
+
+    def __call__(self, e, de, state, gains, ops=surfaces.EXACT):
+        S = de + gains.rho * e + gains.beta * ops.sig(e, gains.lam_t)
+        slope = gains.rho + gains.beta * gains.lam_t * spow(jnp.maximum(jnp.abs(e), gains.e_floor), gains.lam_t - 1.0)
+        return S, -slope * de, ()
+
+surfaces.SURFACES["fast_tsmc"] = FastTSMC()'''),
+("code", '''from jaxsmc import experiment, plots
+T = 4.0 if SMALL else 20.0
+base = jaxsmc.load("paper", overrides=[f"sim.T={T}", "gains.rho=[4,4,4,8,8,8]"])
+runs = {}
+for surface in ("itsmc", "tsmc", "fast_tsmc"):
+    r = dict(base, controller={"surface": surface})
+    cfg = jaxsmc.build(r)   # build takes the validated dict; the surface name is looked up at run time
+    res = jaxsmc.simulate(cfg)
+    tr = jax.tree.map(np.asarray, res.traj)
+    runs[surface] = dict(t=tr.t, x=tr.x, U=tr.U, e=tr.e, zeta1=tr.zeta1, valid=tr.valid,
+                         t_div=float(res.metrics.t_div) if bool(res.metrics.diverged) else None)
+    m = res.metrics
+    print(f"{surface:10s} diverged={bool(m.diverged)}  position RMSE {np.round(np.asarray(m.rmse[:3]), 4)}  "
+          f"chattering U2,U3 {np.round(np.asarray(m.tv_rate[1:3]), 1)}")'''),
+("code", '''ref = {"t": runs["itsmc"]["t"], "r": np.stack([np.cos(runs["itsmc"]["t"]), np.sin(runs["itsmc"]["t"]),
+        0.5 * runs["itsmc"]["t"], 0 * runs["itsmc"]["t"]], 1)}
+for p in plots.figures(runs, ref, "out_04")[1:2]:
+    display(Image(filename=str(p), width=600))'''),
+],
+}
+
+
+def build():
+    for name, cells in NB.items():
+        nb = nbformat.v4.new_notebook()
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+        nb.cells = [nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
+                    for kind, src in cells]
+        nbformat.write(nb, HERE / f"{name}.ipynb")
+
+
+if __name__ == "__main__":
+    build()
