@@ -1,0 +1,73 @@
+"""Times of one tuning gradient: reverse mode (nested checkpointing) against forward mode (jvp
+sensitivities), and one optimiser step over 256 scenarios x 20 s against a forward evaluation of
+the same batch. Prints a table; run on an idle machine:  python benchmarks/tuning_step.py"""
+
+import argparse
+import time
+
+import jax
+
+from jaxsmc.evaluate import configure_cpu_devices
+
+configure_cpu_devices()
+
+import optax  # noqa: E402
+
+from jaxsmc import evaluate as E  # noqa: E402
+from jaxsmc import reparam as R  # noqa: E402
+from jaxsmc import tuning as TU  # noqa: E402
+
+
+def best(fn, *a, repeats=2):
+    jax.block_until_ready(fn(*a))
+    t = float("inf")
+    for _ in range(repeats):
+        s = time.perf_counter()
+        jax.block_until_ready(fn(*a))
+        t = min(t, time.perf_counter() - s)
+    return t
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--horizon", type=float, default=20.0)
+    ap.add_argument("--modes-batch", type=int, default=32)
+    ap.add_argument("--modes-horizon", type=float, default=2.0)
+    a = ap.parse_args()
+    devs = jax.devices()
+    rows = []
+    for mode in ("reverse", "forward"):
+        tc = TU.default_config()
+        tc["optim"]["gradient"] = mode
+        tc["optim"]["horizons"] = [[0, a.modes_horizon]]
+        tc["scenarios"]["batch"] = a.modes_batch
+        run = TU.Run(tc, devs)
+        t = best(lambda u: run.value_and_grad(u, 0)[2], run.u0)
+        rows.append((f"gradient, {mode} mode, {a.modes_batch} x {a.modes_horizon:g} s, "
+                     f"{sum(v.size for v in run.u0.values())} parameters", t))
+    tc = TU.default_config()
+    tc["optim"]["horizons"] = [[0, a.horizon]]
+    tc["scenarios"]["batch"] = a.batch
+    run = TU.Run(tc, devs)
+    sc = run.train_batch(0)
+    fwd = E.make_evaluator(run.cfg(a.horizon), sc, devs)
+    t_fwd = best(fwd, R.apply(run.cfg(a.horizon), run.params, run.u0), sc)
+    opt = TU.make_optimizer(tc)
+    state = opt.init(run.u0)
+
+    def step(u):
+        _, _, g = run.value_and_grad(u, 0)
+        upd, _ = opt.update(g, state, u)
+        return optax.apply_updates(u, upd)
+
+    t_step = best(step, run.u0)
+    rows.append((f"forward evaluation, {a.batch} x {a.horizon:g} s", t_fwd))
+    rows.append((f"optimiser step, {a.batch} x {a.horizon:g} s (x forward: {t_step / t_fwd:.2f})", t_step))
+    print(f"| case ({devs[0].platform} x{len(devs)}) | seconds |\n|---|---|")
+    for name, t in rows:
+        print(f"| {name} | {t:.3f} |")
+
+
+if __name__ == "__main__":
+    main()
