@@ -87,8 +87,8 @@ display(Image(filename=str(plots.replay_figure({f"#{worst}": run}, "out_02")), w
 ("md", "## How the result changes with the disturbance size"),
 ("code", '''rows = []
 n = 32 if SMALL else 1024
-for lo, hi in ((0.0, 1.0), (1.0, 3.0), (3.0, 6.0), (6.0, 12.0)):
-    sp = S.validate_spec({"paper": {"amplitude": [lo, hi]}, "initial": {"angle": [-0.1, 0.1]}})
+for lo, hi in ((0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, 40.0)):
+    sp = S.validate_spec({"paper": {"amplitude": [lo, hi]}})
     sc, m = E.evaluate(cfg, sp, n=n, seed=1, split="test")
     s = SM.summarize(m, np.asarray(sc.index), np.asarray(sc.seed))
     rows.append((f"{lo}-{hi}", s["failure_rate"], s["metrics"]["rmse.position"]["p50"], s["metrics"]["rmse.position"]["p95"]))
@@ -197,7 +197,7 @@ class FastTSMC:
 surfaces.SURFACES["fast_tsmc"] = FastTSMC()'''),
 ("code", '''from jaxsmc import experiment, plots
 T = 4.0 if SMALL else 20.0
-base = jaxsmc.load("paper", overrides=[f"sim.T={T}", "gains.rho=[4,4,4,8,8,8]"])
+base = jaxsmc.load("paper", overrides=[f"sim.T={T}", "gains.rho=[1,1,1,1,1,1]"])   # alpha = 1
 runs = {}
 for surface in ("itsmc", "tsmc", "fast_tsmc"):
     r = dict(base, controller={"surface": surface})
@@ -209,6 +209,12 @@ for surface in ("itsmc", "tsmc", "fast_tsmc"):
     m = res.metrics
     print(f"{surface:10s} diverged={bool(m.diverged)}  position RMSE {np.round(np.asarray(m.rmse[:3]), 4)}  "
           f"chattering U2,U3 {np.round(np.asarray(m.tv_rate[1:3]), 1)}")'''),
+("md", """With α = 1 the fast terminal surface settles like the terminal one and tracks x more
+closely. A larger linear term in the position loop (α = 5) destabilises the cascade with the
+paper's attitude gains: the run below diverges, and jaxsmc reports it instead of printing NaN."""),
+("code", '''r = dict(jaxsmc.load("paper", overrides=[f"sim.T={T}", "gains.rho=[5,5,5,2,2,2]"]), controller={"surface": "fast_tsmc"})
+m = jaxsmc.simulate(jaxsmc.build(r)).metrics
+print("alpha = 5:", f"diverged at t = {float(m.t_div):.3f} s" if bool(m.diverged) else "no divergence")'''),
 ("code", '''ref = {"t": runs["itsmc"]["t"], "r": np.stack([np.cos(runs["itsmc"]["t"]), np.sin(runs["itsmc"]["t"]),
         0.5 * runs["itsmc"]["t"], 0 * runs["itsmc"]["t"]], 1)}
 for p in plots.figures(runs, ref, "out_04")[1:2]:

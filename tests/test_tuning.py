@@ -238,3 +238,18 @@ def test_tuning_folder_default_is_the_packaged_default():
 
     here = Path(__file__).parents[1] / "tuning" / "default.toml"
     assert TU.validate(tomllib.loads(here.read_text())) == TU.default_config()
+
+
+def test_forward_mode_gradient_equals_reverse_mode():
+    jax.config.update("jax_enable_x64", True)
+    grads = {}
+    for mode in ("reverse", "forward"):
+        tc = _tiny(optim={"surrogate": "smooth", "horizons": [[0, 0.1]], "gradient": mode},
+                   tune={"params": ["lam1", "tau"]})
+        run = TU.Run(tc, jax.devices()[:1])
+        loss, _, g = run.value_and_grad(run.u0, 0)
+        grads[mode] = (float(loss), g)
+    assert grads["reverse"][0] == pytest.approx(grads["forward"][0], rel=1e-10)
+    for k in grads["reverse"][1]:
+        np.testing.assert_allclose(np.asarray(grads["forward"][1][k]), np.asarray(grads["reverse"][1][k]),
+                                   rtol=1e-7, atol=1e-12)

@@ -47,11 +47,12 @@ from .rollout import rollout
 
 SCHEMA = {
     "base": {"preset": "paper", "surface": "itsmc", "set": []},
-    "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau"], "bounds": {}},
+    "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau", "zetam", "eta", "mu"],
+             "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
-    "cost": {"tracking": "ise", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.3,
+    "cost": {"tracking": "ise", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.1,
              "w_effort": 0.0, "w_safety": 1.0, "e_safe": 1.5},
-    "optim": {"steps": 60, "lr": 0.08, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [25, 4.0]],
+    "optim": {"steps": 100, "lr": 0.1, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [40, 4.0]],
               "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5,
               "gradient": "reverse", "surrogate": "ste"},
     "eval": {"T": 20.0},
