@@ -1,6 +1,5 @@
 """Every notebook runs top to bottom in a fresh kernel (CI size: JAXSMC_NOTEBOOK_SIZE=ci)."""
 
-import os
 from pathlib import Path
 
 import pytest

@@ -22,12 +22,15 @@ def test_readme_python_blocks_run(tmp_path, monkeypatch):
 
 
 def _commands():
+    """The jaxsmc commands of the README's shell blocks, in order; from the set-up lines, the
+    command after the install (``.venv/bin/jaxsmc tune ...``)."""
     cmds = []
     for lang, src in BLOCKS:
         if lang != "bash":
             continue
         for line in src.splitlines():
-            line = line.split("  #")[0].strip()
+            line = line.split("  #")[0].strip().split("&& ")[-1]
+            line = line.removeprefix(".venv/bin/")
             if line.startswith("jaxsmc "):
                 cmds.append(line)
     return cmds

@@ -1,6 +1,5 @@
 """Scenario sampling: determinism, disjoint splits, documented bounds, bad specs."""
 
-import jax
 import numpy as np
 import pytest
 

@@ -106,7 +106,7 @@ def test_smooth_gradient_matches_central_differences():
     T = 0.2
     base = dataclasses.replace(run.cfg(T), ops=run.ops)
     sc = run.train_batch(0)
-    cost = TU.make_cost(tc, run.norm("train", run._pad(4), T))
+    cost = TU.make_cost(tc, run.norm("train", run.pad(4), T))
 
     @jax.jit
     def loss(u):

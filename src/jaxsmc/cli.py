@@ -286,7 +286,6 @@ def cmd_bench(args):
 
 
 def cmd_tune(args):
-    import json
 
     import numpy as np
 
@@ -336,7 +335,7 @@ def cmd_tune(args):
         sys.stderr.write(f"\ninterrupted: continue with  jaxsmc tune --resume {out}\n")
         raise SystemExit(130) from None
     candidates = {"paper": run.u0, "tuned (gradient)": res["u"]}
-    budget = steps * run._pad(tc["scenarios"]["batch"])
+    budget = steps * run.pad(tc["scenarios"]["batch"])
     es = None
     if tc["baseline"]["method"] == "es":
         sys.stderr.write(f"gradient-free baseline: antithetic ES with the same {budget} rollouts\n")
@@ -360,9 +359,9 @@ def cmd_tune(args):
     paths += plots.figures({"paper gains": before, "tuned gains": after},
                            {"t": before["t"], "r": before["r"]}, out / "before_after")
     md = TU.heldout_markdown(table, n_test, T)
-    rep = [f"# Tuning report", "", f"Tuned: {', '.join(p.name for p in run.params)} of "
+    rep = ["# Tuning report", "", f"Tuned: {', '.join(p.name for p in run.params)} of "
            f"{tc['base']['surface']} on '{tc['scenarios']['family']}' scenarios; {steps} steps of "
-           f"{run._pad(tc['scenarios']['batch'])} scenarios ({budget} rollouts), surrogate "
+           f"{run.pad(tc['scenarios']['batch'])} scenarios ({budget} rollouts), surrogate "
            f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode. Best on validation at "
            f"step {res['step']} (val cost {res['val']['total']:.3f}; paper = "
            f"{run.cost_of(run.u0, 'val', tc['scenarios']['val'], T)['total']:.3f}).",

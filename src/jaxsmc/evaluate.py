@@ -162,14 +162,15 @@ def evaluate(cfg: Config, spec: dict, *, n: int, seed: int = 0, split: str = "te
         raise ConfigError(f"--scenarios must be positive, got {n}")
     devices = devices or jax.devices()
     key = S.split_key(seed, split)
-    scen = S.sample(key, spec, n)
-    probe = S.take(scen, slice(0, 1))
     if chunk is None:
+        probe = S.sample(key, spec, 1)
         chunk = chunk_size(n, len(devices), bytes_per_scenario(cfg, probe), memory_budget)
     elif chunk < 1 or chunk % len(devices):
         raise ConfigError(f"chunk {chunk} must be a positive multiple of the {len(devices)} device(s)")
     n_chunks = math.ceil(n / chunk)
-    padded = S.sample(key, spec, n_chunks * chunk) if n_chunks * chunk > n else scen
+    # the last chunk is padded with the scenarios that follow (scenario i never depends on n)
+    padded = S.sample(key, spec, n_chunks * chunk)
+    scen = S.take(padded, slice(0, n))
     run = make_evaluator(cfg, S.take(padded, slice(0, chunk)), devices)
     done = dict(done or {})
     t0 = time.perf_counter()

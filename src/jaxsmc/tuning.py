@@ -28,7 +28,7 @@ import time
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import jax
 import jax.flatten_util
@@ -41,7 +41,7 @@ from . import reparam as R
 from . import scenarios as S
 from . import surrogates
 from .config import ConfigError, build, load
-from .io import atomic_write, toml_dumps, write_json, write_npz
+from .io import atomic_write, toml_dumps, write_npz
 from .metrics import Metrics
 from .rollout import rollout
 
@@ -211,7 +211,8 @@ class Run:
             self._cfgs[T] = build(base_raw(self.tc, T))
         return self._cfgs[T]
 
-    def _pad(self, n):
+    def pad(self, n):
+        """``n`` rounded up to a multiple of the device count."""
         return math.ceil(n / len(self.devices)) * len(self.devices)
 
     def scenarios(self, split, n, start=0):
@@ -221,7 +222,7 @@ class Run:
         """Exact-controller metrics of ``n`` scenarios of ``split`` (numpy)."""
         cfg = R.apply(self.cfg(T), self.params, u)
         key = (split, n, T)
-        sc = self.scenarios(split, self._pad(n))
+        sc = self.scenarios(split, self.pad(n))
         if key not in self._evals:
             self._evals[key] = E.make_evaluator(self.cfg(T), sc, self.devices)
         m = jax.tree.map(np.asarray, self._evals[key](cfg, sc))
@@ -244,14 +245,14 @@ class Run:
 
     def train_batch(self, step):
         sc = self.tc["scenarios"]
-        b = self._pad(sc["batch"])
+        b = self.pad(sc["batch"])
         return self.scenarios("train", b, start=(step // sc["reuse"]) * b)
 
     def value_and_grad(self, u, step):
         """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``."""
         T = self.horizon(step)
         sc = self.train_batch(step)
-        norm = self.norm("train", self._pad(self.tc["scenarios"]["batch"]), T)
+        norm = self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T)
         cost = make_cost(self.tc, norm)
         base = dataclasses.replace(self.cfg(T), ops=self.ops)
         if self.tc["optim"]["gradient"] == "forward":
@@ -396,7 +397,7 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
     tc = run.tc
     b = tc["baseline"]
     sc_cfg = tc["scenarios"]
-    batch = run._pad(sc_cfg["batch"])
+    batch = run.pad(sc_cfg["batch"])
     per_iter = 2 * b["pairs"] * batch
     iters = max(1, budget // per_iter)
     flat0, unravel = jax.flatten_util.ravel_pytree(run.u0)
