@@ -253,3 +253,19 @@ def test_forward_mode_gradient_equals_reverse_mode():
     for k in grads["reverse"][1]:
         np.testing.assert_allclose(np.asarray(grads["forward"][1][k]), np.asarray(grads["reverse"][1][k]),
                                    rtol=1e-7, atol=1e-12)
+
+
+def test_tune_shares_the_common_options(tmp_path):
+    from jaxsmc.cli import build_parser, tune_config
+
+    g = tmp_path / "g.toml"
+    g.write_text("[gains]\nlam1 = [100, 90, 80, 80, 80, 90]\n")
+    args = build_parser().parse_args(["tune", "--surface", "tsmc", "--set", "sim.dt=0.002",
+                                      "--gains", str(g), "--preset", "paper"])
+    args.preset_given = True
+    tc = tune_config(args)
+    assert tc["base"]["surface"] == "tsmc" and tc["base"]["set"] == ["sim.dt=0.002"]
+    raw = TU.base_raw(tc, 1.0)
+    assert raw["sim"]["dt"] == 0.002 and raw["gains"]["lam1"][0] == 100
+    p = _cli("tune", "--resume", str(tmp_path), "--surface", "lsmc")
+    assert p.returncode == 2 and "--resume takes every setting" in p.stderr

@@ -24,12 +24,13 @@ class _Fmt(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFo
     pass
 
 
-def _common() -> argparse.ArgumentParser:
+def _common(full_config: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(add_help=False)
     g = p.add_argument_group("configuration (shared by every command)")
     g.add_argument("--preset", default="paper", help="packaged preset name")
-    g.add_argument("--config", metavar="FILE", default=None,
-                   help="a full TOML config instead of a preset")
+    if full_config:
+        g.add_argument("--config", metavar="FILE", default=None,
+                       help="a full TOML config instead of a preset")
     g.add_argument("--surface", choices=sorted(SURFACES), default=None,
                    help="sliding surface (default: the preset's controller.surface)")
     g.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
@@ -296,6 +297,9 @@ def cmd_tune(args):
     from .io import atomic_write, toml_dumps, write_json
 
     if args.resume:
+        if args.preset_given or args.surface or args.overrides or args.gains:
+            raise ConfigError("--resume takes every setting from DIR/config.toml; drop --preset, "
+                              "--surface, --set and --gains")
         rdir = Path(args.resume)
         if not (rdir / "config.toml").exists():
             raise ConfigError(f"--resume {rdir}: not a tuning run directory (no config.toml)")
@@ -306,7 +310,7 @@ def cmd_tune(args):
             raise ConfigError("--resume continues in its own directory; leave --out out")
         out = rdir
     else:
-        tc = TU.validate(read_toml(args.config, "tuning config")) if args.config else TU.default_config()
+        tc = tune_config(args)
         out = Path(args.out)
         if (out / "checkpoint.npz").exists():
             raise ConfigError(f"{out} already holds a tuning run; continue it with --resume {out}")
@@ -374,6 +378,25 @@ def cmd_tune(args):
     _say(paths, t0)
 
 
+def tune_config(args) -> dict:
+    """The tuning config of ``jaxsmc tune``: the file (or the packaged default) with the shared
+    options applied to its [base]: --preset, --surface, --set (appended), --gains (start gains)."""
+    from . import tuning as TU
+    from .config import read_toml
+
+    raw = read_toml(args.config, "tuning config") if args.config else TU.default_config()
+    base = raw.setdefault("base", {})
+    if args.preset_given:
+        base["preset"] = args.preset
+    if args.surface:
+        base["surface"] = args.surface
+    if args.overrides:
+        base["set"] = list(base.get("set", [])) + list(args.overrides)
+    if args.gains:
+        base["gains"] = str(args.gains)
+    return TU.validate(raw)
+
+
 def load_gains_into(raw, path):
     from .config import apply_gains_file, validate
 
@@ -427,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_evaluate)
 
-    p = sub.add_parser("tune", formatter_class=_Fmt,
+    p = sub.add_parser("tune", parents=[_common(full_config=False)], formatter_class=_Fmt,
                        help="tune the gains by gradient descent through the closed loop (main job)",
                        description="Tune sliding-mode gains on training scenarios, validate with the "
                        "exact controller, compare paper, tuned and gradient-free gains on held-out "
@@ -438,7 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="runs/tune", help="run directory")
     p.add_argument("--resume", metavar="DIR", default=None, help="continue an interrupted run")
     p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
-    p.set_defaults(func=cmd_tune)
+    p.set_defaults(func=cmd_tune, preset=None)
 
     p = sub.add_parser("bench", parents=[common], formatter_class=_Fmt,
                        help="throughput of the paper closed loop, forward and gradient",
@@ -470,6 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.preset_given = getattr(args, "preset", None) is not None
+    if getattr(args, "preset", "") is None:
+        args.preset = "paper"
     prog = f"jaxsmc {args.command}"
     try:
         import jax

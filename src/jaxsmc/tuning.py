@@ -46,7 +46,7 @@ from .metrics import Metrics
 from .rollout import rollout
 
 SCHEMA = {
-    "base": {"preset": "paper", "surface": "itsmc", "set": []},
+    "base": {"preset": "paper", "surface": "itsmc", "set": [], "gains": ""},
     "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau", "zetam", "eta", "mu"],
              "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
@@ -138,7 +138,7 @@ def validate(raw: dict) -> dict:
 def base_raw(tc: dict, T: float | None = None) -> dict:
     b = tc["base"]
     over = list(b["set"]) + ([f"sim.T={T}"] if T is not None else [])
-    return load(b["preset"], surface=b["surface"], overrides=over)
+    return load(b["preset"], surface=b["surface"], overrides=over, gains_file=b["gains"] or None)
 
 
 # ---------------------------------------------------------------------------------------------
