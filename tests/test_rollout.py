@@ -87,13 +87,30 @@ def test_float32_runs_and_converges():
     assert bool(np.all(np.asarray(res.metrics.converged)))
 
 
-def _stream(e, U, dt=1e-3, tol=0.02, cutoff=20.0):
-    mp = M.MetricParams(jnp.float64(tol), jnp.float64(cutoff))
+def _stream(e, U, dt=1e-3, tol=0.02, cutoff=20.0, tv_from=0.0):
+    mp = M.MetricParams(jnp.float64(tol), jnp.float64(cutoff), jnp.float64(tv_from))
     acc = M.init(jnp.asarray(U[0]), jnp.float64)
     for k in range(len(e)):
         acc = M.update(acc, jnp.float64(k), k * dt, jnp.asarray(e[k]), jnp.asarray(U[k]),
                        jnp.bool_(True), mp, dt)
-    return M.finalize(acc, jnp.bool_(False), jnp.inf, dt)
+    return M.finalize(acc, jnp.bool_(False), jnp.inf, dt, jnp.zeros(6))
+
+
+def test_chattering_index_from_a_start_time():
+    # U: a ramp of slope 1 until 1 s, then a 250 Hz square wave of amplitude 0.5 sampled at 1 kHz
+    dt, n = 1e-3, 3000
+    t = np.arange(n) * dt
+    sq = 0.5 * np.sign(np.sin(2 * np.pi * 250 * t + 0.1))
+    u = np.where(t < 1.0, t, 1.0 + sq)
+    U = np.stack([u, u, u, u], 1)
+    e = np.zeros((n, 6))
+    full = np.asarray(_stream(e, U).tv_rate)
+    late = np.asarray(_stream(e, U, tv_from=1.5).tv_rate)
+    expect_full = np.sum(np.abs(np.diff(u))) / (n * dt)
+    expect_late = np.sum(np.abs(np.diff(u))[t[1:] >= 1.5]) / (np.sum(t >= 1.5) * dt)
+    np.testing.assert_allclose(full, expect_full, rtol=1e-9)
+    np.testing.assert_allclose(late, expect_late, rtol=1e-9)
+    assert late[0] > 1.4 * full[0]   # the ramp's slow variation no longer dilutes the index
 
 
 def test_metrics_known_answers():

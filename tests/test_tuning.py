@@ -51,6 +51,8 @@ def test_bad_tuning_config():
         TU.validate({"optim": {"learning_rate": 0.1}})
     with pytest.raises(ConfigError, match="optim.horizons: steps must start at 0"):
         TU.validate({"optim": {"horizons": [[3, 1.0]]}})
+    with pytest.raises(ConfigError, match="cost.chatter_from: 2 s must be below every training horizon"):
+        TU.validate({"cost": {"chatter_from": 2.0}, "optim": {"horizons": [[0, 2.0]]}})
 
 
 @pytest.mark.parametrize("mode", ["ste", "smooth"])
@@ -177,7 +179,7 @@ def test_nonfinite_steps_are_skipped_counted_and_stop_the_run(tmp_path):
     tc = _tiny(optim={"steps": 12, "val_every": 12, "checkpoint_every": 12})
     run = TU.Run(tc, jax.devices()[:1])
     nan = lambda u, step: (jnp.float32(1.0), {k: 1.0 for k in ("tracking", "position", "attitude",  # noqa: E731
-                                                              "chatter", "effort", "safety")},
+                                                              "chatter", "effort", "adapt", "safety")},
                            jax.tree.map(lambda a: a * jnp.nan, u))
     run.value_and_grad = nan
     with pytest.raises(TU.TuningError, match="non-finite gradient"):
@@ -199,6 +201,44 @@ def test_resume_equals_uninterrupted_run(tmp_path):
         np.testing.assert_array_equal(np.asarray(a["final_u"][k]), np.asarray(b["final_u"][k]))
         np.testing.assert_array_equal(np.asarray(a["u"][k]), np.asarray(b["u"][k]))
     assert [h["loss"] for h in a["history"]] == [h["loss"] for h in b["history"]]
+
+
+def test_failed_validation_rolls_back_to_the_best_gains(tmp_path):
+    """A validation with a diverged scenario restores the best gains and halves the step size."""
+    tc = _tiny(optim={"steps": 6, "val_every": 2, "rollback": 3.0})
+    run = TU.Run(tc, jax.devices()[:2])
+    scripted = iter([(0, 1.0), (1, 0.5), (0, 0.9)])   # (diverged, total) at steps 2, 4, 6
+
+    def fake_val(u, split, n, T):
+        failures, total = next(scripted)
+        return {"total": total, "tracking": total, "chatter": 1.0, "failures": failures}
+
+    run.cost_of = fake_val
+    out = TU.train(run, tmp_path)
+    h = {r["step"]: r for r in out["history"]}
+    assert h[4]["rolled_back"] == 1 and h[2]["rolled_back"] == h[6]["rolled_back"] == 0
+    assert h[4]["lr_scale"] == 1.0 and h[5]["lr_scale"] == 0.5
+    assert out["step"] == 6                      # fewer failures beats a lower cost
+    # the gains after step 4 are the step-2 gains again, and training went on from them
+    g = np.load(tmp_path / "gains_history.npz")
+    for k in g.files:
+        np.testing.assert_array_equal(g[k][3], g[k][1])
+    assert any(not np.array_equal(g[k][2], g[k][1]) for k in g.files)   # step 3 had moved them
+    assert any(not np.array_equal(g[k][4], g[k][1]) for k in g.files)   # and step 5 moves on
+    ck = np.load(tmp_path / "checkpoint.npz")
+    assert float(ck["lr_scale"]) == 0.5
+
+
+def test_validation_order_and_moment_reset():
+    assert TU._better({"failures": 0, "total": 5.0}, {"failures": 1, "total": 1.0})
+    assert not TU._better({"failures": 0, "total": 2.0}, {"failures": 0, "total": 1.0})
+    opt = TU.make_optimizer(_tiny())
+    u = {"a": jnp.ones(3)}
+    st = opt.update({"a": jnp.ones(3)}, opt.init(u), u)[1]
+    r = TU._reset_moments(st)
+    adam = [x for x in jax.tree.leaves(r, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState))
+            if isinstance(x, optax.ScaleByAdamState)]
+    assert adam and all(float(jnp.sum(jnp.abs(x.mu["a"]))) == 0 and int(x.count) == 1 for x in adam)
 
 
 def _cli(*args):

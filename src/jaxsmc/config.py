@@ -99,7 +99,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
               "vartheta": _pos(6), "mu": _pos(6), "zetam": _nonneg(6), "eta": _pos(6),
               "tau": _pos(6), "zeta1_0": _nonneg(6), "rho": _pos(6), "beta": _pos(6),
               "lam_t": _UNIT, "e_floor": _pos(6)},
-    "metrics": {"tol": _pos(), "cutoff_hz": _pos()},
+    "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
 }
 assert tuple(SCHEMA["gains"]) == GAIN_NAMES
 
@@ -184,6 +184,9 @@ def validate(raw: dict) -> dict:
         raise ConfigError(f"sim.T: {T:g} s is not a whole multiple of sim.dt = {dt:g} s")
     if out["metrics"]["cutoff_hz"] >= 0.5 / dt:
         raise ConfigError(f"metrics.cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
+    if out["metrics"]["tv_from"] >= T:
+        raise ConfigError(f"metrics.tv_from: must be below the horizon sim.T = {T:g} s, "
+                          f"got {out['metrics']['tv_from']:g}")
     return out
 
 

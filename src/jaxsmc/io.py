@@ -62,7 +62,7 @@ def metrics_dict(m: Metrics) -> dict:
     per_error = {
         ch: {"rmse": m.rmse[i], "ise": m.ise[i], "iae": m.iae[i], "itae": m.itae[i],
              "peak": m.peak_e[i], "converged": m.converged[i],
-             "conv_time": m.conv_time[i] if m.converged[i] else None}
+             "conv_time": m.conv_time[i] if m.converged[i] else None, "zeta1_end": m.zeta1_end[i]}
         for i, ch in enumerate(ERROR_CHANNELS)
     }
     per_input = {

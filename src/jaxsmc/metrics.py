@@ -12,13 +12,19 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
   (0 if none). ``converged`` is false when the last valid sample is still outside the tolerance or
   the rollout diverged; ``conv_time`` is then the horizon (a censored value).
 * ``tv_rate`` (chattering index): total variation per second,
-  :math:`\tfrac{1}{T_v}\sum_k |U_{j,k} - U_{j,k-1}|`.
+  :math:`\tfrac{1}{T_c}\sum_{k:\,t_k \ge t_c} |U_{j,k} - U_{j,k-1}|` over the valid samples from
+  :math:`t_c` = ``tv_from`` on (default 0: the whole rollout; a later start measures the
+  steady-state chattering without the reaching transient), :math:`T_c` their duration.
 * ``hf_share``: share of the input's power above ``cutoff_hz``: energy of :math:`U_j` after a
   second-order high-pass (two cascaded first-order Tustin sections
   :math:`y_k = a(u_k - u_{k-1}) - b\,y_{k-1}`, :math:`a = K/(1+K)`, :math:`b = (1-K)/(1+K)`,
   :math:`K = 2RC/\Delta t`, :math:`RC = 1/(2\pi f_c)`; unit gain at Nyquist) over the energy of
   :math:`U_j - \bar U_j` (Welford variance).
 * ``effort``: :math:`\sum_k U_{j,k}^2\Delta t`; ``peak_U``: :math:`\max_k |U_{j,k}|`.
+* ``zeta1_end``: the adaptive switching gain :math:`\zeta_1` of each channel at the last valid
+  sample. The adaptation (eq. 13) raises it while :math:`|S| > \mu`; when sampling keeps
+  :math:`|S|` above :math:`\mu`, it grows for ever and the chattering with it, a drift that
+  short rollouts show here long before their chattering index does.
 * ``diverged``: a state or input became non-finite or some :math:`|x_i|` exceeded the divergence
   bound; ``t_div`` the time of the first such sample (``inf`` if none).
 """
@@ -35,10 +41,12 @@ from ._pytree import pytree_dataclass
 
 @pytree_dataclass
 class MetricParams:
-    """tol: convergence tolerance on |e| (m, rad); cutoff_hz: chattering cut-off frequency (Hz)."""
+    """tol: convergence tolerance on |e| (m, rad); cutoff_hz: chattering cut-off frequency (Hz);
+    tv_from: time from which the chattering index counts (s)."""
 
     tol: jax.Array
     cutoff_hz: jax.Array
+    tv_from: jax.Array
 
 
 class Accumulator(NamedTuple):
@@ -49,6 +57,7 @@ class Accumulator(NamedTuple):
     peak_e: jax.Array
     last_bad: jax.Array   # (6,) index of the last sample with |e| >= tol, -1 if none
     tv: jax.Array         # (4,)
+    n_tv: jax.Array       # valid samples counted in tv (those with t >= tv_from)
     effort: jax.Array
     peak_U: jax.Array
     U_prev: jax.Array
@@ -73,6 +82,7 @@ class Metrics(NamedTuple):
     peak_U: jax.Array
     diverged: jax.Array
     t_div: jax.Array
+    zeta1_end: jax.Array
 
 
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
@@ -85,7 +95,8 @@ def init(U0, dtype) -> Accumulator:
     z6 = jnp.zeros((6,) + batch, dtype)
     z4 = jnp.zeros((4,) + batch, dtype)
     return Accumulator(n=jnp.zeros(batch, dtype), ise=z6, iae=z6, itae=z6, peak_e=z6,
-                       last_bad=jnp.full((6,) + batch, -1.0, dtype), tv=z4, effort=z4, peak_U=z4,
+                       last_bad=jnp.full((6,) + batch, -1.0, dtype), tv=z4,
+                       n_tv=jnp.zeros(batch, dtype), effort=z4, peak_U=z4,
                        U_prev=U0,
                        hp1=z4, hp2=z4, hp_energy=z4, mean=z4, m2=z4)
 
@@ -99,6 +110,7 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumul
     hp1 = a * dU - b * acc.hp1
     hp2 = a * (hp1 - acc.hp1) - b * acc.hp2
     n = acc.n + 1.0
+    counted = t >= mp.tv_from
     delta = U - acc.mean
     mean = acc.mean + delta / n
     new = Accumulator(
@@ -108,7 +120,8 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumul
         itae=acc.itae + t * ae * dt,
         peak_e=jnp.maximum(acc.peak_e, ae),
         last_bad=jnp.where(ae >= mp.tol, k, acc.last_bad),
-        tv=acc.tv + jnp.abs(dU),
+        tv=acc.tv + jnp.where(counted, jnp.abs(dU), 0.0),
+        n_tv=acc.n_tv + counted.astype(acc.n_tv.dtype),
         effort=acc.effort + U * U * dt,
         peak_U=jnp.maximum(acc.peak_U, jnp.abs(U)),
         U_prev=U,
@@ -121,8 +134,9 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumul
     return jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, acc)
 
 
-def finalize(acc: Accumulator, diverged, t_div, dt) -> Metrics:
-    """Turn the accumulator into :class:`Metrics` (formulas in the module docstring)."""
+def finalize(acc: Accumulator, diverged, t_div, dt, zeta1) -> Metrics:
+    """Turn the accumulator and the final adaptive gain ``zeta1`` ``(6, *batch)`` into
+    :class:`Metrics` (formulas in the module docstring)."""
     n = jnp.maximum(acc.n, 1.0)
     Tv = n * dt
     still_out = acc.last_bad >= acc.n - 1.0
@@ -136,10 +150,11 @@ def finalize(acc: Accumulator, diverged, t_div, dt) -> Metrics:
         peak_e=acc.peak_e,
         conv_time=conv_time,
         converged=converged,
-        tv_rate=acc.tv / Tv,
+        tv_rate=acc.tv / (jnp.maximum(acc.n_tv, 1.0) * dt),
         hf_share=acc.hp_energy / jnp.maximum(acc.m2, jnp.finfo(acc.m2.dtype).tiny),
         effort=acc.effort,
         peak_U=acc.peak_U,
         diverged=diverged,
         t_div=t_div,
+        zeta1_end=zeta1,
     )

@@ -5,11 +5,19 @@ reference batch of training scenarios at the same horizon, so 1.0 means "as good
 
 .. math::
     J = w_p \frac{P}{P_0} + w_a \frac{A}{A_0} + w_c \frac{1}{4}\sum_j \frac{TV_j}{TV_{j,0}}
-        + w_e \frac{1}{4}\sum_j \frac{E_j}{E_{j,0}} + w_s\Big(\mathrm{softplus}\big(\tfrac{\max_i \mathrm{peak}_i - e_{safe}}{0.1\,e_{safe}}\big) + [\text{diverged}]\Big)
+        + w_e \frac{1}{4}\sum_j \frac{E_j}{E_{j,0}} + w_\zeta \frac{1}{6}\sum_i \frac{\zeta_{1,i}(T)}{\zeta_{1,i,0}(T)} + w_s\Big(\sigma\big(\tfrac{\max_{x,y,z} \mathrm{peak}_i - e_{safe}}{0.1\,e_{safe}}\big)
+        + \sigma\big(\tfrac{\max_{\phi,\theta} \mathrm{peak}_i - a_{safe}}{0.1\,a_{safe}}\big) + [\text{diverged}]\Big)
 
-with :math:`P = \sum_{x,y,z}` ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the
-chattering index (total variation per second) and :math:`E_j` the effort of input j. The
+with :math:`\sigma` = softplus, :math:`P = \sum_{x,y,z}` ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the
+chattering index (total variation per second), :math:`E_j` the effort of input j and
+:math:`\zeta_{1,i}(T)` the adaptive switching gain at the end of the rollout (``w_adapt``: its
+drift, eq. 13, makes the chattering of a long run grow although a short one looks calm). The
 reported *tracking cost* is :math:`(w_p P/P_0 + w_a A/A_0)/(w_p + w_a)`.
+
+In training, :math:`TV_j` counts from ``cost.chatter_from`` seconds on (``metrics.tv_from``):
+short training rollouts are dominated by the reaching transient, whose large moves would hide
+the steady-state chattering that dominates a long evaluation. Validation and the held-out table
+use the evaluation config's index (whole rollout by default).
 
 Optimiser: optax chain of global-norm clipping and Adam on a warm-up + cosine schedule, wrapped in
 ``apply_if_finite`` (a step whose gradient is not finite is skipped and counted). Minibatches come
@@ -51,9 +59,9 @@ SCHEMA = {
              "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
     "cost": {"tracking": "ise", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.1,
-             "w_effort": 0.0, "w_safety": 1.0, "e_safe": 1.5},
+             "w_effort": 0.0, "w_adapt": 0.0, "w_safety": 1.0, "e_safe": 1.5, "a_safe": 0.8, "chatter_from": 0.0},
     "optim": {"steps": 100, "lr": 0.1, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [40, 4.0]],
-              "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5,
+              "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5, "rollback": 3.0,
               "gradient": "reverse", "surrogate": "ste"},
     "eval": {"T": 20.0},
     "baseline": {"method": "es", "pairs": 4, "sigma": 0.15, "lr": 0.08},
@@ -95,11 +103,13 @@ def validate(raw: dict) -> dict:
     R.make_params(t["params"], t["bounds"])
     if c["tracking"] not in ("ise", "itae"):
         raise ConfigError(f"cost.tracking: expected 'ise' or 'itae', got {c['tracking']!r}")
-    for k in ("w_position", "w_attitude", "w_chatter", "w_effort", "w_safety"):
+    for k in ("w_position", "w_attitude", "w_chatter", "w_effort", "w_adapt", "w_safety"):
         _num(f"cost.{k}", c[k], 0.0)
     if c["w_position"] + c["w_attitude"] <= 0:
         raise ConfigError("cost: w_position + w_attitude must be positive")
     _num("cost.e_safe", c["e_safe"], 0.0, lo_open=True)
+    _num("cost.a_safe", c["a_safe"], 0.0, 1.5, lo_open=True)
+    _num("cost.chatter_from", c["chatter_from"], 0.0)
     for k in ("batch", "reuse", "val", "test"):
         _num(f"scenarios.{k}", sc[k], 1, integer=True)
     _num("scenarios.seed", sc["seed"], 0, integer=True)
@@ -110,6 +120,9 @@ def validate(raw: dict) -> dict:
     _num("optim.val_every", o["val_every"], 1, integer=True)
     _num("optim.checkpoint_every", o["checkpoint_every"], 1, integer=True)
     _num("optim.max_skip_share", o["max_skip_share"], 0.0, 1.0)
+    _num("optim.rollback", o["rollback"], 0.0)
+    if 0 < o["rollback"] <= 1:
+        raise ConfigError(f"optim.rollback: 0 (off) or a factor above 1, got {o['rollback']:g}")
     if o["gradient"] not in ("reverse", "forward"):
         raise ConfigError(f"optim.gradient: expected 'reverse' or 'forward', got {o['gradient']!r}")
     if o["surrogate"] not in surrogates.MODES:
@@ -122,6 +135,9 @@ def validate(raw: dict) -> dict:
         raise ConfigError("optim.horizons: steps must start at 0 and increase")
     for i, (s0, T) in enumerate(hz):
         _num(f"optim.horizons[{i}]", T, 0.0, lo_open=True)
+        if c["chatter_from"] >= T:
+            raise ConfigError(f"cost.chatter_from: {c['chatter_from']:g} s must be below every "
+                              f"training horizon (optim.horizons[{i}] is {T:g} s)")
     _num("eval.T", out["eval"]["T"], 0.0, lo_open=True)
     b = out["baseline"]
     if b["method"] not in ("es", "none"):
@@ -135,21 +151,29 @@ def validate(raw: dict) -> dict:
     return out
 
 
-def base_raw(tc: dict, T: float | None = None) -> dict:
+def base_raw(tc: dict, T: float | None = None, train: bool = False) -> dict:
+    """The resolved simulator config of a tuning config, at horizon ``T``; the training one
+    (``train``) counts chattering from ``cost.chatter_from`` on."""
     b = tc["base"]
     over = list(b["set"]) + ([f"sim.T={T}"] if T is not None else [])
+    if train and tc["cost"]["chatter_from"] > 0:
+        over.append(f"metrics.tv_from={tc['cost']['chatter_from']}")
     return load(b["preset"], surface=b["surface"], overrides=over, gains_file=b["gains"] or None)
 
 
 # ---------------------------------------------------------------------------------------------
 # cost
 
-def _raw_terms(m: Metrics, tc: dict, e_safe) -> dict:
-    tr = m.ise if tc["cost"]["tracking"] == "ise" else m.itae
+def _raw_terms(m: Metrics, tc: dict) -> dict:
+    c = tc["cost"]
+    tr = m.ise if c["tracking"] == "ise" else m.itae
     peak = jnp.max(m.peak_e[:3], axis=0)
-    safety = jax.nn.softplus((peak - e_safe) / (0.1 * e_safe)) + m.diverged.astype(peak.dtype)
+    tilt = jnp.max(m.peak_e[3:5], axis=0)   # roll and pitch errors: the thrust law is singular at 90°
+    safety = (jax.nn.softplus((peak - c["e_safe"]) / (0.1 * c["e_safe"]))
+              + jax.nn.softplus((tilt - c["a_safe"]) / (0.1 * c["a_safe"]))
+              + m.diverged.astype(peak.dtype))
     return {"position": jnp.sum(tr[:3], axis=0), "attitude": jnp.sum(tr[3:], axis=0),
-            "chatter": m.tv_rate, "effort": m.effort, "safety": safety}
+            "chatter": m.tv_rate, "effort": m.effort, "adapt": m.zeta1_end, "safety": safety}
 
 
 def make_cost(tc: dict, norm: dict) -> Callable:
@@ -157,16 +181,18 @@ def make_cost(tc: dict, norm: dict) -> Callable:
     c = tc["cost"]
 
     def cost(m: Metrics):
-        t = _raw_terms(m, tc, c["e_safe"])
+        t = _raw_terms(m, tc)
         terms = {
             "position": t["position"] / norm["position"],
             "attitude": t["attitude"] / norm["attitude"],
             "chatter": jnp.mean(t["chatter"] / norm["chatter"][:, None], axis=0),
             "effort": jnp.mean(t["effort"] / norm["effort"][:, None], axis=0),
+            "adapt": jnp.mean(t["adapt"] / norm["adapt"][:, None], axis=0),
             "safety": t["safety"],
         }
         total = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]
                  + c["w_chatter"] * terms["chatter"] + c["w_effort"] * terms["effort"]
+                 + c["w_adapt"] * terms["adapt"]
                  + c["w_safety"] * terms["safety"])
         wt = c["w_position"] + c["w_attitude"]
         terms["tracking"] = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]) / wt
@@ -178,10 +204,10 @@ def make_cost(tc: dict, norm: dict) -> Callable:
 def normalizers(m: Metrics, tc: dict) -> dict:
     """Means of the raw terms under the starting gains (never zero)."""
     ok = ~np.asarray(m.diverged)
-    t = jax.tree.map(np.asarray, _raw_terms(m, tc, tc["cost"]["e_safe"]))
+    t = jax.tree.map(np.asarray, _raw_terms(m, tc))
     mean = lambda a: np.maximum(np.mean(a[..., ok], axis=-1), 1e-12)  # noqa: E731
     return {"position": float(mean(t["position"])), "attitude": float(mean(t["attitude"])),
-            "chatter": mean(t["chatter"]), "effort": mean(t["effort"])}
+            "chatter": mean(t["chatter"]), "effort": mean(t["effort"]), "adapt": mean(t["adapt"])}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -206,10 +232,11 @@ class Run:
         self.ops = surrogates.make(tc["optim"]["surrogate"])
         self.u0 = R.initial_u(self.cfg(tc["eval"]["T"]), self.params)
 
-    def cfg(self, T):
-        if T not in self._cfgs:
-            self._cfgs[T] = build(base_raw(self.tc, T))
-        return self._cfgs[T]
+    def cfg(self, T, train: bool = False):
+        """Simulator config at horizon ``T``; ``train``: the training cost's (see :func:`base_raw`)."""
+        if (T, train) not in self._cfgs:
+            self._cfgs[T, train] = build(base_raw(self.tc, T, train))
+        return self._cfgs[T, train]
 
     def pad(self, n):
         """``n`` rounded up to a multiple of the device count."""
@@ -218,27 +245,28 @@ class Run:
     def scenarios(self, split, n, start=0):
         return S.sample(self.keys[split], self.spec, n, start=start)
 
-    def evaluate(self, u, split, n, T) -> Metrics:
+    def evaluate(self, u, split, n, T, train: bool = False) -> Metrics:
         """Exact-controller metrics of ``n`` scenarios of ``split`` (numpy)."""
-        cfg = R.apply(self.cfg(T), self.params, u)
-        key = (split, n, T)
+        cfg = R.apply(self.cfg(T, train), self.params, u)
+        key = (split, n, T, train)
         sc = self.scenarios(split, self.pad(n))
         if key not in self._evals:
-            self._evals[key] = E.make_evaluator(self.cfg(T), sc, self.devices)
+            self._evals[key] = E.make_evaluator(self.cfg(T, train), sc, self.devices)
         m = jax.tree.map(np.asarray, self._evals[key](cfg, sc))
         return jax.tree.map(lambda a: a[..., :n], m)
 
-    def norm(self, split, n, T):
-        key = (split, n, T)
+    def norm(self, split, n, T, train: bool = False):
+        key = (split, n, T, train)
         if key not in self._norms:
-            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T), self.tc)
+            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T, train), self.tc)
         return self._norms[key]
 
     def cost_of(self, u, split, n, T) -> dict:
         """Exact-controller cost terms (means, paper-normalised) of ``u`` on a split."""
         m = self.evaluate(u, split, n, T)
         total, terms = make_cost(self.tc, self.norm(split, n, T))(jax.tree.map(jnp.asarray, m))
-        return {"total": float(jnp.mean(total)), **{k: float(jnp.mean(v)) for k, v in terms.items()}}
+        return {"total": float(jnp.mean(total)), **{k: float(jnp.mean(v)) for k, v in terms.items()},
+                "failures": int(np.sum(m.diverged))}
 
     def horizon(self, step):
         return [T for s0, T in self.tc["optim"]["horizons"] if step >= s0][-1]
@@ -252,9 +280,9 @@ class Run:
         """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``."""
         T = self.horizon(step)
         sc = self.train_batch(step)
-        norm = self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T)
+        norm = self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T, train=True)
         cost = make_cost(self.tc, norm)
-        base = dataclasses.replace(self.cfg(T), ops=self.ops)
+        base = dataclasses.replace(self.cfg(T, train=True), ops=self.ops)
         if self.tc["optim"]["gradient"] == "forward":
             return self._forward_mode(u, base, sc, cost, T)
         if T not in self._grads:
@@ -292,7 +320,22 @@ def make_optimizer(tc: dict):
 
 
 HISTORY = ["step", "horizon", "loss", "tracking", "position", "attitude", "chatter", "effort",
-           "safety", "grad_norm", "skipped", "val_total", "val_tracking", "val_chatter", "wall_s"]
+           "adapt", "safety", "grad_norm", "skipped", "lr_scale", "val_total", "val_tracking", "val_chatter",
+           "val_failures", "rolled_back", "wall_s"]
+
+
+def _better(v: dict, best: dict | None) -> bool:
+    """Validation order: fewer diverged scenarios first, then the lower total cost."""
+    return best is None or (v["failures"], v["total"]) < (best["failures"], best["total"])
+
+
+def _reset_moments(state):
+    """Adam's first and second moments set to zero (its step count, hence the schedule, kept)."""
+    def reset(x):
+        if isinstance(x, optax.ScaleByAdamState):
+            return x._replace(mu=jax.tree.map(jnp.zeros_like, x.mu), nu=jax.tree.map(jnp.zeros_like, x.nu))
+        return x
+    return jax.tree.map(reset, state, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState))
 
 
 def _flat(u: dict, params) -> dict:
@@ -301,7 +344,13 @@ def _flat(u: dict, params) -> dict:
 
 def train(run: Run, out: Path, resume: bool = False, progress: Callable | None = None) -> dict:
     """Run (or continue) the gradient-based tuning; returns the state of the best-on-validation
-    gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``."""
+    gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``.
+
+    Every ``val_every`` steps the exact controller is validated; the best gains are those with the
+    fewest diverged validation scenarios, then the lowest cost. A validation with more diverged
+    scenarios than the best, or a cost above ``optim.rollback`` times the best, rolls the gains
+    back to the best, zeroes Adam's moments and halves the step size from then on (short training
+    rollouts cannot see every failure that a long validation rollout shows)."""
     tc, params = run.tc, run.params
     o = tc["optim"]
     opt = make_optimizer(tc)
@@ -309,6 +358,7 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     state = opt.init(u)
     start, history, best = 0, [], None
     gains_hist = []
+    scale = 1.0
     ck = out / "checkpoint.npz"
     if resume and ck.exists():
         z = np.load(ck, allow_pickle=False)
@@ -322,6 +372,7 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
             best["u"] = {k: jnp.asarray(np.asarray(v)) for k, v in best["u"].items()}
         history = json.loads(str(z["history"]))
         gains_hist = json.loads(str(z["gains_history"]))
+        scale = float(z["lr_scale"])
         run.log(f"resuming at step {start} from {ck}")
     t0 = time.perf_counter() - (history[-1]["wall_s"] if history else 0.0)
     n_val = tc["scenarios"]["val"]
@@ -330,28 +381,38 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
         loss, terms, g = run.value_and_grad(u, step)
         gnorm = float(optax.tree.norm(g))
         updates, state = opt.update(g, state, u)
-        u = optax.apply_updates(u, updates)
+        u = optax.apply_updates(u, jax.tree.map(lambda a: scale * a, updates))
         skipped = int(state.total_notfinite)
         row = {"step": step + 1, "horizon": run.horizon(step), "loss": float(loss),
                **{k: float(terms[k]) for k in ("tracking", "position", "attitude", "chatter",
-                                                "effort", "safety")},
-               "grad_norm": gnorm, "skipped": skipped, "val_total": None, "val_tracking": None,
-               "val_chatter": None}
+                                                "effort", "adapt", "safety")},
+               "grad_norm": gnorm, "skipped": skipped, "lr_scale": scale, "val_total": None,
+               "val_tracking": None, "val_chatter": None, "val_failures": None, "rolled_back": 0}
         if (step + 1) % o["val_every"] == 0 or step + 1 == o["steps"]:
             v = run.cost_of(u, "val", n_val, T_eval)
-            row.update(val_total=v["total"], val_tracking=v["tracking"], val_chatter=v["chatter"])
-            if best is None or v["total"] < best["val"]["total"]:
+            row.update(val_total=v["total"], val_tracking=v["tracking"], val_chatter=v["chatter"],
+                       val_failures=v["failures"])
+            if _better(v, best and best["val"]):
                 best = {"step": step + 1, "val": v, "u": {k: np.asarray(a).tolist() for k, a in u.items()}}
+            elif o["rollback"] and (v["failures"] > best["val"]["failures"]
+                                    or v["total"] > o["rollback"] * best["val"]["total"]):
+                u = {k: jnp.asarray(np.asarray(a), run.u0[k].dtype) for k, a in best["u"].items()}
+                state = _reset_moments(state)
+                scale *= 0.5
+                row["rolled_back"] = 1
+                run.log(f"step {step + 1}: validation {v['total']:.4g} with {v['failures']} diverged "
+                        f"(best {best['val']['total']:.4g} at step {best['step']}): rolled back to "
+                        f"the best gains, step size x{scale:g}")
         row["wall_s"] = time.perf_counter() - t0
         history.append(row)
         gains_hist.append({k: v.tolist() for k, v in _flat(u, params).items()})
         if (step + 1) % o["checkpoint_every"] == 0 or step + 1 == o["steps"]:
-            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale)
             _write_history(out / "history.csv", history)
         if progress is not None:
             progress(row, o["steps"])
         if step + 1 >= 10 and skipped > o["max_skip_share"] * (step + 1):
-            _checkpoint(ck, step + 1, u, state, best, history, gains_hist)
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale)
             _write_history(out / "history.csv", history)
             raise TuningError(f"stopped at step {step + 1}: {skipped} of {step + 1} steps had a "
                               f"non-finite gradient (more than optim.max_skip_share = "
@@ -365,9 +426,9 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
             "step": best["step"], "val": best["val"], "final_u": u, "history": history}
 
 
-def _checkpoint(path, step, u, state, best, history, gains_hist):
+def _checkpoint(path, step, u, state, best, history, gains_hist, scale):
     leaves = jax.tree.leaves(state)
-    arrays = {"step": np.asarray(step), **{f"u.{k}": np.asarray(v) for k, v in u.items()},
+    arrays = {"step": np.asarray(step), "lr_scale": np.asarray(scale), **{f"u.{k}": np.asarray(v) for k, v in u.items()},
               **{f"opt.{i}": np.asarray(a) for i, a in enumerate(leaves)},
               "best": np.asarray(json.dumps(best)), "history": np.asarray(json.dumps(history)),
               "gains_history": np.asarray(json.dumps(gains_hist))}
@@ -423,7 +484,7 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
         x = x + np.asarray(upd)
         if (it + 1) % max(1, iters // 4) == 0 or it + 1 == iters:
             v = run.cost_of(unravel(jnp.asarray(x, flat0.dtype)), "val", n_val, T_eval)
-            if best is None or v["total"] < best["val"]["total"]:
+            if _better(v, best and best["val"]):
                 best = {"iter": it + 1, "val": v, "x": x.copy()}
         if progress is not None:
             progress(it + 1, iters)
@@ -434,10 +495,11 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
 def _train_cost(run: Run, u, T, start, batch):
     key = ("es", T, batch)
     sc = run.scenarios("train", batch, start=start)
+    cfg = run.cfg(T, train=True)
     if key not in run._evals:
-        run._evals[key] = E.make_evaluator(run.cfg(T), sc, run.devices)
-    m = run._evals[key](R.apply(run.cfg(T), run.params, u), sc)
-    total, _ = make_cost(run.tc, run.norm("train", batch, T))(m)
+        run._evals[key] = E.make_evaluator(cfg, sc, run.devices)
+    m = run._evals[key](R.apply(cfg, run.params, u), sc)
+    total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True))(m)
     return float(jnp.mean(total))
 
 
