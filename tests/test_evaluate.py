@@ -1,10 +1,12 @@
 """Batch evaluation: sharded = unsharded, chunked = unchunked, divergence accounting, CLI."""
 
+import dataclasses
 import json
 import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -57,6 +59,31 @@ def _close(a, b):
         assert a == pytest.approx(b, rel=1e-9, abs=1e-15)
     else:
         assert a == b
+
+
+def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields():
+    """make_value_and_grad over 2 devices and 2 tiles = jax.grad of the plain batched rollout, for
+    the fields in ``wrt`` only; an unknown field is refused."""
+    cfg = _cfg(T=0.1)
+    sc = S.sample(S.split_key(0, "train"), S.load_spec("mixed"), 8)
+    cost = lambda m: jnp.sum(m.ise, 0) + 1e-3 * jnp.sum(m.tv_rate, 0)  # noqa: E731
+    vg = E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, tile=2, wrt=("gains", "wn"))
+    val, g = vg(cfg, sc)
+    assert set(g) == {"gains", "wn"}
+
+    def ref(gains, wn):
+        m = jaxsmc.rollout(S.apply(dataclasses.replace(cfg, gains=gains, wn=wn), sc),
+                           store=False).metrics
+        return jnp.mean(cost(m))
+
+    v_ref, (g_gains, g_wn) = jax.value_and_grad(ref, argnums=(0, 1))(cfg.gains, cfg.wn)
+    np.testing.assert_allclose(float(val), float(v_ref), rtol=1e-10)
+    for a, b in zip(jax.tree.leaves(g["gains"]), jax.tree.leaves(g_gains)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(g["wn"]), np.asarray(g_wn), rtol=1e-7, atol=1e-12)
+    assert any(np.any(np.asarray(a) != 0) for a in jax.tree.leaves(g["gains"]))
+    with pytest.raises(ValueError, match="wrt: not config fields: gain"):
+        E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, wrt=("gain",))
 
 
 def test_batched_scenarios_equal_one_by_one_rollouts():

@@ -53,6 +53,10 @@ def test_bad_tuning_config():
         TU.validate({"optim": {"horizons": [[3, 1.0]]}})
     with pytest.raises(ConfigError, match="cost.chatter_from: 2 s must be below every training horizon"):
         TU.validate({"cost": {"chatter_from": 2.0}, "optim": {"horizons": [[0, 2.0]]}})
+    with pytest.raises(ConfigError, match="cost.dual_rate: needs cost.chatter_cap > 0"):
+        TU.validate({"cost": {"dual_rate": 1.0}})
+    with pytest.raises(ConfigError, match="cost.chatter_cap: must be >= 0"):
+        TU.validate({"cost": {"chatter_cap": -1.0}})
 
 
 @pytest.mark.parametrize("mode", ["ste", "smooth"])
@@ -94,6 +98,7 @@ def _tiny(**over):
     tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.3]], warmup=1)
     tc["scenarios"].update(batch=4, val=4, test=4)
     tc["eval"]["T"] = 0.5
+    tc["cost"]["chatter_from"] = 0.05   # below the tiny horizons (the estimate stays exercised)
     tc["baseline"]["pairs"] = 1
     for sec, d in over.items():
         tc[sec].update(d)
@@ -178,7 +183,7 @@ def test_nonfinite_steps_are_skipped_counted_and_stop_the_run(tmp_path):
     assert int(st.total_notfinite) == 1 and np.all(np.asarray(upd["a"]) == 0)
     tc = _tiny(optim={"steps": 12, "val_every": 12, "checkpoint_every": 12})
     run = TU.Run(tc, jax.devices()[:1])
-    nan = lambda u, step: (jnp.float32(1.0), {k: 1.0 for k in ("tracking", "position", "attitude",  # noqa: E731
+    nan = lambda u, step, w_chatter=None: (jnp.float32(1.0), {k: 1.0 for k in ("tracking", "position", "attitude",  # noqa: E731
                                                               "chatter", "effort", "adapt", "safety")},
                            jax.tree.map(lambda a: a * jnp.nan, u))
     run.value_and_grad = nan
@@ -232,6 +237,11 @@ def test_failed_validation_rolls_back_to_the_best_gains(tmp_path):
 def test_validation_order_and_moment_reset():
     assert TU._better({"failures": 0, "total": 5.0}, {"failures": 1, "total": 1.0})
     assert not TU._better({"failures": 0, "total": 2.0}, {"failures": 0, "total": 1.0})
+    # with a chattering cap: feasible first, then the smaller excess, then the cost
+    feas, over, far = ({"failures": 0, "total": t, "chatter": c} for t, c in ((3.0, 0.9), (1.0, 1.1), (0.5, 1.5)))
+    assert TU._better(feas, over, cap=1.0) and not TU._better(over, feas, cap=1.0)
+    assert TU._better(over, far, cap=1.0)
+    assert TU._better(over, feas, cap=0.0)   # no cap: the cost alone
     opt = TU.make_optimizer(_tiny())
     u = {"a": jnp.ones(3)}
     st = opt.update({"a": jnp.ones(3)}, opt.init(u), u)[1]
@@ -239,6 +249,35 @@ def test_validation_order_and_moment_reset():
     adam = [x for x in jax.tree.leaves(r, is_leaf=lambda x: isinstance(x, optax.ScaleByAdamState))
             if isinstance(x, optax.ScaleByAdamState)]
     assert adam and all(float(jnp.sum(jnp.abs(x.mu["a"]))) == 0 and int(x.count) == 1 for x in adam)
+
+
+def test_dual_step_known_answer():
+    tc = _tiny(cost={"w_chatter": 0.5, "chatter_cap": 1.0, "dual_rate": 2.0})
+    assert TU.dual_step(0.5, 1.25, tc) == pytest.approx(0.5 * np.exp(0.5))
+    assert TU.dual_step(0.5, 0.75, tc) == pytest.approx(0.5 * np.exp(-0.5))
+    assert TU.dual_step(0.5, 1e3, tc) == pytest.approx(50.0)        # at most 100 x w_chatter
+    assert TU.dual_step(0.5, float("nan"), tc) == pytest.approx(50.0)
+    assert TU.dual_step(0.5, 1.25, _tiny()) == 0.5                  # dual_rate 0: fixed weight
+
+
+def test_chattering_multiplier_follows_validation_and_is_traced(tmp_path):
+    """Validation chattering above the cap raises the weight of the next steps' gradient by
+    dual_step, with no recompilation; the checkpoint holds the multiplier."""
+    tc = _tiny(cost={"w_chatter": 0.5, "chatter_cap": 1.0, "dual_rate": 1.0},
+               optim={"steps": 4, "val_every": 2, "rollback": 0.0})
+    run = TU.Run(tc, jax.devices()[:2])
+    run.cost_of = lambda u, split, n, T: {"total": 1.0, "tracking": 1.0, "chatter": 2.0, "failures": 0}
+    out = TU.train(run, tmp_path)
+    w = [r["w_chatter"] for r in out["history"]]
+    assert w == pytest.approx([0.5, 0.5, 0.5 * np.e, 0.5 * np.e])
+    assert float(np.load(tmp_path / "checkpoint.npz")["w_chatter"]) == pytest.approx(0.5 * np.e ** 2)
+    # the weight enters the loss linearly through the chattering term, and is an argument
+    u = out["final_u"]
+    l1, t1, _ = run.value_and_grad(u, 0, 0.5)
+    size = run._grads[run.horizon(0)]._cache_size()
+    l2, _, _ = run.value_and_grad(u, 0, 2.0)
+    assert run._grads[run.horizon(0)]._cache_size() == size
+    np.testing.assert_allclose(float(l2) - float(l1), 1.5 * float(t1["chatter"]), rtol=1e-4)
 
 
 def _cli(*args):
@@ -258,7 +297,11 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
         assert (out / f).exists(), f
     table = json.loads((out / "heldout.json").read_text())
     assert set(table) == {"paper", "tuned (gradient)", "ES baseline"}
-    assert table["paper"]["tracking"]["mean"] == pytest.approx(1.0, rel=1e-5)
+    for k in ("tracking", "tracking_ise", "tracking_itae"):
+        assert table["paper"][k]["mean"] == pytest.approx(1.0, rel=1e-5), k
+    kind = _tiny()["cost"]["tracking"]
+    for row in table.values():   # the cost's measure is one of the two reported
+        assert row["tracking"] == pytest.approx(row[f"tracking_{kind}"], rel=1e-6)
     g = str(out / "gains.toml")
     for cmd in (["simulate", "--no-figures"], ["compare"], ["evaluate", "--scenarios", "4", "--replays", "0"]):
         p = _cli(*cmd, "--gains", g, "--set", "sim.T=0.2", "--out", str(tmp_path / cmd[0]))

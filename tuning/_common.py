@@ -20,6 +20,7 @@ def quick(tc: dict) -> dict:
     tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.5]], warmup=1)
     tc["scenarios"].update(batch=4, val=8, test=16)
     tc["eval"] = {"T": 2.0}
+    tc["cost"]["chatter_from"] = min(tc["cost"].get("chatter_from", 0.0), 0.25)
     tc["baseline"]["pairs"] = 1
     return tc
 

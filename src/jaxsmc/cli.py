@@ -362,7 +362,7 @@ def cmd_tune(args):
     after = experiment.run(after_raw)
     paths += plots.figures({"paper gains": before, "tuned gains": after},
                            {"t": before["t"], "r": before["r"]}, out / "before_after")
-    md = TU.heldout_markdown(table, n_test, T)
+    md = TU.heldout_markdown(table, n_test, T, tc["cost"]["tracking"])
     rep = ["# Tuning report", "", f"Tuned: {', '.join(p.name for p in run.params)} of "
            f"{tc['base']['surface']} on '{tc['scenarios']['family']}' scenarios; {steps} steps of "
            f"{run.pad(tc['scenarios']['batch'])} scenarios ({budget} rollouts), surrogate "

@@ -17,6 +17,7 @@ process feeds its addressable shard (see ``docs/sharding.md``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -189,38 +190,55 @@ def evaluate(cfg: Config, spec: dict, *, n: int, seed: int = 0, split: str = "te
 
 
 def make_value_and_grad(cfg: Config, example: S.Scenarios, devices, cost: Callable,
-                        checkpoint: int | None = 0, tile: int = TILE, has_aux: bool = False) -> Callable:
-    """Compiled ``(cfg, scenarios) -> (value, d value / d cfg)`` where value is the mean over the
-    batch of ``cost(metrics)`` (per scenario, shape ``(B,)``), sharded like :func:`make_evaluator`:
-    each device sums its scenarios, one ``psum`` adds the devices. Reverse mode through the
-    checkpointed rollout (``checkpoint``: segment length, 0 = automatic, None = none).
+                        checkpoint: int | None = 0, tile: int = TILE, has_aux: bool = False,
+                        n_args: int = 0, wrt: tuple[str, ...] = ("gains", "wn")) -> Callable:
+    """Compiled ``(cfg, scenarios, *args) -> (value, {field: d value / d cfg.field})`` where
+    value is the mean over the batch of ``cost(metrics, *args)`` (per scenario, shape ``(B,)``),
+    sharded like :func:`make_evaluator`: each device sums its scenarios, one ``psum`` adds the
+    devices. Reverse mode through the checkpointed rollout (``checkpoint``: segment length, 0 =
+    automatic, None = none).
+
+    Only the config fields named in ``wrt`` are differentiated (default: the controller's gains
+    and the command filter's ωn, everything a tuning can change); the rest (plant, reference,
+    disturbance, ...) is held constant, so the backward pass computes no cotangent for it. The
+    ``n_args`` extra arguments (e.g. cost weights) are traced and replicated, not differentiated:
+    a new value does not recompile.
 
     With ``has_aux``, ``cost`` returns ``(total (B,), {name: (B,)})`` and the function returns
     ``((value, {name: batch mean}), gradient)``.
     """
     mesh = Mesh(np.array(devices), (AXIS,))
     n = example.n
+    bad = [f for f in wrt if f not in Config.__dataclass_fields__]
+    if bad:
+        raise ValueError(f"wrt: not config fields: {', '.join(bad)}")
 
-    def per_tile(c, s):
-        out = cost(rollout(S.apply(c, s), store=False, checkpoint=checkpoint).metrics)
+    def per_tile(c, s, args):
+        out = cost(rollout(S.apply(c, s), store=False, checkpoint=checkpoint).metrics, *args)
         total, terms = out if has_aux else (out, {})
         return jnp.sum(total), {k: jnp.sum(v) for k, v in terms.items()}
 
-    def local(c, sc):
-        # cast the replicated config to varying once, here: its gradient is then one psum,
-        # not an all-reduce per use inside every step of the scan
-        c = vary_like(c, sc)
+    def local(d, c, sc, *args):
+        # cast the replicated differentiated leaves to varying once, here: their gradient is
+        # then one psum, not an all-reduce per use inside every step of the scan
+        c = dataclasses.replace(c, **vary_like(d, sc))
         if _tile(sc.n, tile) == sc.n:
-            total, terms = per_tile(c, sc)
+            total, terms = per_tile(c, sc, args)
         else:
-            total, terms = jax.tree.map(jnp.sum, jax.lax.map(lambda s: per_tile(c, s),
+            total, terms = jax.tree.map(jnp.sum, jax.lax.map(lambda s: per_tile(c, s, args),
                                                              _split_tiles(sc, tile)))
         total, terms = jax.tree.map(lambda v: jax.lax.psum(v, AXIS) / n, (total, terms))
         return (total, terms) if has_aux else total
 
     out_specs = (P(), P()) if has_aux else P()
-    fn = jax.shard_map(local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)),
+    fn = jax.shard_map(local, mesh=mesh,
+                       in_specs=(P(), P(), jax.tree.map(_last_axis_spec, example), *([P()] * n_args)),
                        out_specs=out_specs)
+
+    def value_and_grad(c, sc, *args):
+        d = {f: getattr(c, f) for f in wrt}
+        return jax.value_and_grad(fn, has_aux=has_aux)(d, c, sc, *args)
+
     shard = NamedSharding(mesh, P())
-    return jax.jit(jax.value_and_grad(fn, has_aux=has_aux), in_shardings=(shard, jax.tree.map(
-        lambda a: NamedSharding(mesh, _last_axis_spec(a)), example)))
+    return jax.jit(value_and_grad, in_shardings=(shard, jax.tree.map(
+        lambda a: NamedSharding(mesh, _last_axis_spec(a)), example), *([shard] * n_args)))

@@ -66,7 +66,7 @@ def metrics_dict(m: Metrics) -> dict:
         for i, ch in enumerate(ERROR_CHANNELS)
     }
     per_input = {
-        ch: {"tv_rate": m.tv_rate[j], "hf_share": m.hf_share[j], "effort": m.effort[j],
+        ch: {"tv_rate": m.tv_rate[j], "tv_head": m.tv_head[j], "hf_share": m.hf_share[j], "effort": m.effort[j],
              "peak": m.peak_U[j]}
         for j, ch in enumerate(INPUT_CHANNELS)
     }

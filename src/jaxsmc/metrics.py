@@ -15,6 +15,9 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
   :math:`\tfrac{1}{T_c}\sum_{k:\,t_k \ge t_c} |U_{j,k} - U_{j,k-1}|` over the valid samples from
   :math:`t_c` = ``tv_from`` on (default 0: the whole rollout; a later start measures the
   steady-state chattering without the reaching transient), :math:`T_c` their duration.
+  ``tv_head``: the variation before :math:`t_c`, :math:`\sum_{k:\,t_k < t_c} |U_{j,k} - U_{j,k-1}|`
+  (0 when :math:`t_c = 0`); with it a short rollout estimates a longer one's index (the tail's
+  rate continued), see :func:`jaxsmc.tuning.chatter_estimate`.
 * ``hf_share``: share of the input's power above ``cutoff_hz``: energy of :math:`U_j` after a
   second-order high-pass (two cascaded first-order Tustin sections
   :math:`y_k = a(u_k - u_{k-1}) - b\,y_{k-1}`, :math:`a = K/(1+K)`, :math:`b = (1-K)/(1+K)`,
@@ -58,6 +61,7 @@ class Accumulator(NamedTuple):
     last_bad: jax.Array   # (6,) index of the last sample with |e| >= tol, -1 if none
     tv: jax.Array         # (4,)
     n_tv: jax.Array       # valid samples counted in tv (those with t >= tv_from)
+    tv_head: jax.Array    # (4,) variation of the samples before tv_from
     effort: jax.Array
     peak_U: jax.Array
     U_prev: jax.Array
@@ -77,6 +81,7 @@ class Metrics(NamedTuple):
     conv_time: jax.Array
     converged: jax.Array
     tv_rate: jax.Array
+    tv_head: jax.Array
     hf_share: jax.Array
     effort: jax.Array
     peak_U: jax.Array
@@ -96,7 +101,7 @@ def init(U0, dtype) -> Accumulator:
     z4 = jnp.zeros((4,) + batch, dtype)
     return Accumulator(n=jnp.zeros(batch, dtype), ise=z6, iae=z6, itae=z6, peak_e=z6,
                        last_bad=jnp.full((6,) + batch, -1.0, dtype), tv=z4,
-                       n_tv=jnp.zeros(batch, dtype), effort=z4, peak_U=z4,
+                       n_tv=jnp.zeros(batch, dtype), tv_head=z4, effort=z4, peak_U=z4,
                        U_prev=U0,
                        hp1=z4, hp2=z4, hp_energy=z4, mean=z4, m2=z4)
 
@@ -122,6 +127,7 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumul
         last_bad=jnp.where(ae >= mp.tol, k, acc.last_bad),
         tv=acc.tv + jnp.where(counted, jnp.abs(dU), 0.0),
         n_tv=acc.n_tv + counted.astype(acc.n_tv.dtype),
+        tv_head=acc.tv_head + jnp.where(counted, 0.0, jnp.abs(dU)),
         effort=acc.effort + U * U * dt,
         peak_U=jnp.maximum(acc.peak_U, jnp.abs(U)),
         U_prev=U,
@@ -151,6 +157,7 @@ def finalize(acc: Accumulator, diverged, t_div, dt, zeta1) -> Metrics:
         conv_time=conv_time,
         converged=converged,
         tv_rate=acc.tv / (jnp.maximum(acc.n_tv, 1.0) * dt),
+        tv_head=acc.tv_head,
         hf_share=acc.hp_energy / jnp.maximum(acc.m2, jnp.finfo(acc.m2.dtype).tiny),
         effort=acc.effort,
         peak_U=acc.peak_U,

@@ -99,6 +99,9 @@ def values(u: dict, params) -> dict:
     return {p.name: from_u(u[p.name], p) for p in params}
 
 
+FIELDS = ("gains", "wn")   # the config fields that :func:`apply` sets (all a tuning can change)
+
+
 def apply(cfg, params, u: dict):
     """``cfg`` with the tuned parameters set from ``u`` (others unchanged)."""
     vals = values(u, params)

@@ -18,7 +18,7 @@ import numpy as np
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, Metrics
 
 PER_ERROR = ("rmse", "ise", "iae", "itae", "peak_e", "conv_time", "zeta1_end")
-PER_INPUT = ("tv_rate", "hf_share", "effort", "peak_U")
+PER_INPUT = ("tv_rate", "tv_head", "hf_share", "effort", "peak_U")
 
 
 def columns(m: Metrics) -> dict[str, np.ndarray]:

@@ -14,10 +14,16 @@ chattering index (total variation per second), :math:`E_j` the effort of input j
 drift, eq. 13, makes the chattering of a long run grow although a short one looks calm). The
 reported *tracking cost* is :math:`(w_p P/P_0 + w_a A/A_0)/(w_p + w_a)`.
 
-In training, :math:`TV_j` counts from ``cost.chatter_from`` seconds on (``metrics.tv_from``):
-short training rollouts are dominated by the reaching transient, whose large moves would hide
-the steady-state chattering that dominates a long evaluation. Validation and the held-out table
-use the evaluation config's index (whole rollout by default).
+In training, with ``cost.chatter_from`` :math:`= t_c > 0`, :math:`TV_j` is the evaluation
+horizon's index estimated from the short rollout (:func:`chatter_estimate`): the variation before
+:math:`t_c` (the reaching transient) plus the rate after it continued to ``eval.T``. A 2 s
+rollout's own index is mostly transient; a 20 s one's is mostly the steady-state chattering. The
+validation and the held-out table use the evaluation config's index (whole rollout by default).
+
+With ``cost.chatter_cap`` :math:`> 0` the chattering is a constraint on validation: the best gains
+are the feasible ones (validation chattering at most the cap) of lowest cost, and with
+``cost.dual_rate`` :math:`> 0` the weight :math:`w_c` is its multiplier, raised or lowered after
+every validation by :func:`dual_step`.
 
 Optimiser: optax chain of global-norm clipping and Adam on a warm-up + cosine schedule, wrapped in
 ``apply_if_finite`` (a step whose gradient is not finite is skipped and counted). Minibatches come
@@ -55,12 +61,12 @@ from .rollout import rollout
 
 SCHEMA = {
     "base": {"preset": "paper", "surface": "itsmc", "set": [], "gains": ""},
-    "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau", "zetam", "eta", "mu"],
-             "bounds": {}},
+    "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau"], "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
-    "cost": {"tracking": "ise", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.1,
-             "w_effort": 0.0, "w_adapt": 0.0, "w_safety": 1.0, "e_safe": 1.5, "a_safe": 0.8, "chatter_from": 0.0},
-    "optim": {"steps": 100, "lr": 0.1, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [40, 4.0]],
+    "cost": {"tracking": "itae", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.5,
+             "w_effort": 0.0, "w_adapt": 0.0, "w_safety": 1.0, "e_safe": 1.5, "a_safe": 0.8,
+             "chatter_from": 1.0, "chatter_cap": 0.0, "dual_rate": 0.0},
+    "optim": {"steps": 100, "lr": 0.05, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [40, 4.0]],
               "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5, "rollback": 3.0,
               "gradient": "reverse", "surrogate": "ste"},
     "eval": {"T": 20.0},
@@ -110,6 +116,11 @@ def validate(raw: dict) -> dict:
     _num("cost.e_safe", c["e_safe"], 0.0, lo_open=True)
     _num("cost.a_safe", c["a_safe"], 0.0, 1.5, lo_open=True)
     _num("cost.chatter_from", c["chatter_from"], 0.0)
+    _num("cost.chatter_cap", c["chatter_cap"], 0.0)
+    _num("cost.dual_rate", c["dual_rate"], 0.0)
+    if c["dual_rate"] > 0 and not (c["chatter_cap"] > 0 and c["w_chatter"] > 0):
+        raise ConfigError("cost.dual_rate: needs cost.chatter_cap > 0 (the constraint) and "
+                          "cost.w_chatter > 0 (the multiplier's starting value)")
     for k in ("batch", "reuse", "val", "test"):
         _num(f"scenarios.{k}", sc[k], 1, integer=True)
     _num("scenarios.seed", sc["seed"], 0, integer=True)
@@ -164,8 +175,21 @@ def base_raw(tc: dict, T: float | None = None, train: bool = False) -> dict:
 # ---------------------------------------------------------------------------------------------
 # cost
 
-def _raw_terms(m: Metrics, tc: dict) -> dict:
+def chatter_estimate(m: Metrics, t_from: float, T_eval: float) -> jax.Array:
+    r"""Chattering index of a rollout of ``T_eval`` seconds, estimated from a shorter one measured
+    with ``metrics.tv_from`` :math:`= t_c` (shape ``(4, *batch)``):
+
+    .. math:: \widehat{TV}_j = \frac{TV_{j,[0,t_c)} + (T_{eval} - t_c)\,\overline{TV}_{j,[t_c,T)}}{T_{eval}}
+
+    (``tv_head`` plus ``tv_rate`` continued). Exact when the rate after :math:`t_c` is steady;
+    equal to ``tv_rate`` when :math:`t_c = 0`."""
+    return (m.tv_head + (T_eval - t_from) * m.tv_rate) / T_eval
+
+
+def _raw_terms(m: Metrics, tc: dict, train: bool = False) -> dict:
     c = tc["cost"]
+    t_c = c["chatter_from"]
+    chatter = chatter_estimate(m, t_c, tc["eval"]["T"]) if train and t_c > 0 else m.tv_rate
     tr = m.ise if c["tracking"] == "ise" else m.itae
     peak = jnp.max(m.peak_e[:3], axis=0)
     tilt = jnp.max(m.peak_e[3:5], axis=0)   # roll and pitch errors: the thrust law is singular at 90°
@@ -173,15 +197,19 @@ def _raw_terms(m: Metrics, tc: dict) -> dict:
               + jax.nn.softplus((tilt - c["a_safe"]) / (0.1 * c["a_safe"]))
               + m.diverged.astype(peak.dtype))
     return {"position": jnp.sum(tr[:3], axis=0), "attitude": jnp.sum(tr[3:], axis=0),
-            "chatter": m.tv_rate, "effort": m.effort, "adapt": m.zeta1_end, "safety": safety}
+            "chatter": chatter, "effort": m.effort, "adapt": m.zeta1_end, "safety": safety}
 
 
-def make_cost(tc: dict, norm: dict) -> Callable:
-    """Per-scenario cost ``(metrics) -> (total (B,), terms)`` normalised by ``norm``."""
+def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
+    """Per-scenario cost ``(metrics, w_chatter=None) -> (total (B,), terms)`` normalised by
+    ``norm``; ``w_chatter`` (may be traced) replaces ``cost.w_chatter``: the multiplier of the
+    chattering constraint in training (see :func:`dual_step`). ``train``: the training cost, whose
+    chattering is :func:`chatter_estimate`'s when ``cost.chatter_from`` > 0."""
     c = tc["cost"]
 
-    def cost(m: Metrics):
-        t = _raw_terms(m, tc)
+    def cost(m: Metrics, w_chatter=None):
+        w_c = c["w_chatter"] if w_chatter is None else w_chatter
+        t = _raw_terms(m, tc, train)
         terms = {
             "position": t["position"] / norm["position"],
             "attitude": t["attitude"] / norm["attitude"],
@@ -191,7 +219,7 @@ def make_cost(tc: dict, norm: dict) -> Callable:
             "safety": t["safety"],
         }
         total = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]
-                 + c["w_chatter"] * terms["chatter"] + c["w_effort"] * terms["effort"]
+                 + w_c * terms["chatter"] + c["w_effort"] * terms["effort"]
                  + c["w_adapt"] * terms["adapt"]
                  + c["w_safety"] * terms["safety"])
         wt = c["w_position"] + c["w_attitude"]
@@ -201,10 +229,10 @@ def make_cost(tc: dict, norm: dict) -> Callable:
     return cost
 
 
-def normalizers(m: Metrics, tc: dict) -> dict:
+def normalizers(m: Metrics, tc: dict, train: bool = False) -> dict:
     """Means of the raw terms under the starting gains (never zero)."""
     ok = ~np.asarray(m.diverged)
-    t = jax.tree.map(np.asarray, _raw_terms(m, tc))
+    t = jax.tree.map(np.asarray, _raw_terms(m, tc, train))
     mean = lambda a: np.maximum(np.mean(a[..., ok], axis=-1), 1e-12)  # noqa: E731
     return {"position": float(mean(t["position"])), "attitude": float(mean(t["attitude"])),
             "chatter": mean(t["chatter"]), "effort": mean(t["effort"]), "adapt": mean(t["adapt"])}
@@ -258,7 +286,7 @@ class Run:
     def norm(self, split, n, T, train: bool = False):
         key = (split, n, T, train)
         if key not in self._norms:
-            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T, train), self.tc)
+            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T, train), self.tc, train)
         return self._norms[key]
 
     def cost_of(self, u, split, n, T) -> dict:
@@ -276,38 +304,43 @@ class Run:
         b = self.pad(sc["batch"])
         return self.scenarios("train", b, start=(step // sc["reuse"]) * b)
 
-    def value_and_grad(self, u, step):
-        """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``."""
+    def value_and_grad(self, u, step, w_chatter=None):
+        """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``;
+        ``w_chatter``: the chattering weight (default ``cost.w_chatter``), traced."""
+        w_c = jnp.asarray(self.tc["cost"]["w_chatter"] if w_chatter is None else w_chatter,
+                          jax.tree.leaves(u)[0].dtype)
         T = self.horizon(step)
         sc = self.train_batch(step)
         norm = self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T, train=True)
-        cost = make_cost(self.tc, norm)
+        cost = make_cost(self.tc, norm, train=True)
         base = dataclasses.replace(self.cfg(T, train=True), ops=self.ops)
         if self.tc["optim"]["gradient"] == "forward":
-            return self._forward_mode(u, base, sc, cost, T)
+            return self._forward_mode(u, base, sc, cost, T, w_c)
         if T not in self._grads:
-            self._grads[T] = E.make_value_and_grad(base, sc, self.devices, cost, has_aux=True)
-        cfg, pull = jax.vjp(lambda uu: R.apply(base, self.params, uu), u)
-        (loss, terms), g_cfg = self._grads[T](cfg, sc)
+            self._grads[T] = E.make_value_and_grad(base, sc, self.devices, cost, has_aux=True,
+                                                   n_args=1, wrt=R.FIELDS)
+        cfg = R.apply(base, self.params, u)
+        _, pull = jax.vjp(lambda uu: {f: getattr(R.apply(base, self.params, uu), f) for f in R.FIELDS}, u)
+        (loss, terms), g_cfg = self._grads[T](cfg, sc, w_c)
         (g_u,) = pull(g_cfg)
         return loss, terms, g_u
 
-    def _forward_mode(self, u, base, sc, cost, T):
+    def _forward_mode(self, u, base, sc, cost, T, w_c):
         """Forward-mode sensitivities (``jax.jacfwd``: one JVP per tuned scalar, the DiffTune way)."""
         key = ("fwd", T)
         if key not in self._grads:
-            def loss(uu, s):
+            def loss(uu, s, w):
                 m = rollout(S.apply(R.apply(base, self.params, uu), s), store=False).metrics
-                total, terms = cost(m)
+                total, terms = cost(m, w)
                 return jnp.mean(total), jax.tree.map(jnp.mean, terms)
 
-            def vg(uu, s):
-                (val, terms) = loss(uu, s)
-                jac = jax.jacfwd(lambda v: loss(v, s)[0])(uu)
+            def vg(uu, s, w):
+                (val, terms) = loss(uu, s, w)
+                jac = jax.jacfwd(lambda v: loss(v, s, w)[0])(uu)
                 return val, terms, jac
 
             self._grads[key] = jax.jit(vg)
-        return self._grads[key](u, sc)
+        return self._grads[key](u, sc, w_c)
 
 
 def make_optimizer(tc: dict):
@@ -320,13 +353,31 @@ def make_optimizer(tc: dict):
 
 
 HISTORY = ["step", "horizon", "loss", "tracking", "position", "attitude", "chatter", "effort",
-           "adapt", "safety", "grad_norm", "skipped", "lr_scale", "val_total", "val_tracking", "val_chatter",
-           "val_failures", "rolled_back", "wall_s"]
+           "adapt", "safety", "grad_norm", "skipped", "lr_scale", "w_chatter", "val_total",
+           "val_tracking", "val_chatter", "val_failures", "rolled_back", "wall_s"]
 
 
-def _better(v: dict, best: dict | None) -> bool:
-    """Validation order: fewer diverged scenarios first, then the lower total cost."""
-    return best is None or (v["failures"], v["total"]) < (best["failures"], best["total"])
+def _better(v: dict, best: dict | None, cap: float = 0.0) -> bool:
+    """Validation order: fewer diverged scenarios first, then (with a chattering cap) the smaller
+    excess of chattering over the cap, then the lower total cost."""
+    key = lambda r: (r["failures"], max(0.0, r["chatter"] - cap) if cap else 0.0, r["total"])  # noqa: E731
+    return best is None or key(v) < key(best)
+
+
+def dual_step(w: float, chatter: float, tc: dict) -> float:
+    r"""Multiplier update of the chattering constraint :math:`TV/TV_0 \le` ``chatter_cap`` on
+    validation (exact controller, evaluation horizon): exponentiated dual ascent
+    :math:`w \leftarrow w\,\exp(\kappa\,(TV/(TV_0\,\text{cap}) - 1))`, :math:`\kappa` = ``dual_rate``,
+    kept within 1/100 and 100 times ``cost.w_chatter``. Short training rollouts cannot see the
+    chattering of a long one; the validation can, and the multiplier carries it into the gradient."""
+    c = tc["cost"]
+    if not c["dual_rate"]:
+        return w
+    lo, hi = math.log(0.01 * c["w_chatter"]), math.log(100.0 * c["w_chatter"])
+    if not math.isfinite(chatter):
+        return float(math.exp(hi))
+    log_w = math.log(w) + c["dual_rate"] * (chatter / c["chatter_cap"] - 1.0)
+    return float(math.exp(min(max(log_w, lo), hi)))
 
 
 def _reset_moments(state):
@@ -359,6 +410,8 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     start, history, best = 0, [], None
     gains_hist = []
     scale = 1.0
+    w_c = tc["cost"]["w_chatter"]
+    cap = tc["cost"]["chatter_cap"]
     ck = out / "checkpoint.npz"
     if resume and ck.exists():
         z = np.load(ck, allow_pickle=False)
@@ -373,12 +426,13 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
         history = json.loads(str(z["history"]))
         gains_hist = json.loads(str(z["gains_history"]))
         scale = float(z["lr_scale"])
+        w_c = float(z["w_chatter"])
         run.log(f"resuming at step {start} from {ck}")
     t0 = time.perf_counter() - (history[-1]["wall_s"] if history else 0.0)
     n_val = tc["scenarios"]["val"]
     T_eval = tc["eval"]["T"]
     for step in range(start, o["steps"]):
-        loss, terms, g = run.value_and_grad(u, step)
+        loss, terms, g = run.value_and_grad(u, step, w_c)
         gnorm = float(optax.tree.norm(g))
         updates, state = opt.update(g, state, u)
         u = optax.apply_updates(u, jax.tree.map(lambda a: scale * a, updates))
@@ -386,13 +440,14 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
         row = {"step": step + 1, "horizon": run.horizon(step), "loss": float(loss),
                **{k: float(terms[k]) for k in ("tracking", "position", "attitude", "chatter",
                                                 "effort", "adapt", "safety")},
-               "grad_norm": gnorm, "skipped": skipped, "lr_scale": scale, "val_total": None,
+               "grad_norm": gnorm, "skipped": skipped, "lr_scale": scale, "w_chatter": w_c, "val_total": None,
                "val_tracking": None, "val_chatter": None, "val_failures": None, "rolled_back": 0}
         if (step + 1) % o["val_every"] == 0 or step + 1 == o["steps"]:
             v = run.cost_of(u, "val", n_val, T_eval)
             row.update(val_total=v["total"], val_tracking=v["tracking"], val_chatter=v["chatter"],
                        val_failures=v["failures"])
-            if _better(v, best and best["val"]):
+            w_c = dual_step(w_c, v["chatter"], tc)
+            if _better(v, best and best["val"], cap):
                 best = {"step": step + 1, "val": v, "u": {k: np.asarray(a).tolist() for k, a in u.items()}}
             elif o["rollback"] and (v["failures"] > best["val"]["failures"]
                                     or v["total"] > o["rollback"] * best["val"]["total"]):
@@ -407,12 +462,12 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
         history.append(row)
         gains_hist.append({k: v.tolist() for k, v in _flat(u, params).items()})
         if (step + 1) % o["checkpoint_every"] == 0 or step + 1 == o["steps"]:
-            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale)
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale, w_c)
             _write_history(out / "history.csv", history)
         if progress is not None:
             progress(row, o["steps"])
         if step + 1 >= 10 and skipped > o["max_skip_share"] * (step + 1):
-            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale)
+            _checkpoint(ck, step + 1, u, state, best, history, gains_hist, scale, w_c)
             _write_history(out / "history.csv", history)
             raise TuningError(f"stopped at step {step + 1}: {skipped} of {step + 1} steps had a "
                               f"non-finite gradient (more than optim.max_skip_share = "
@@ -426,9 +481,10 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
             "step": best["step"], "val": best["val"], "final_u": u, "history": history}
 
 
-def _checkpoint(path, step, u, state, best, history, gains_hist, scale):
+def _checkpoint(path, step, u, state, best, history, gains_hist, scale, w_chatter):
     leaves = jax.tree.leaves(state)
-    arrays = {"step": np.asarray(step), "lr_scale": np.asarray(scale), **{f"u.{k}": np.asarray(v) for k, v in u.items()},
+    arrays = {"step": np.asarray(step), "lr_scale": np.asarray(scale),
+              "w_chatter": np.asarray(w_chatter), **{f"u.{k}": np.asarray(v) for k, v in u.items()},
               **{f"opt.{i}": np.asarray(a) for i, a in enumerate(leaves)},
               "best": np.asarray(json.dumps(best)), "history": np.asarray(json.dumps(history)),
               "gains_history": np.asarray(json.dumps(gains_hist))}
@@ -484,7 +540,7 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
         x = x + np.asarray(upd)
         if (it + 1) % max(1, iters // 4) == 0 or it + 1 == iters:
             v = run.cost_of(unravel(jnp.asarray(x, flat0.dtype)), "val", n_val, T_eval)
-            if _better(v, best and best["val"]):
+            if _better(v, best and best["val"], tc["cost"]["chatter_cap"]):
                 best = {"iter": it + 1, "val": v, "x": x.copy()}
         if progress is not None:
             progress(it + 1, iters)
@@ -499,7 +555,7 @@ def _train_cost(run: Run, u, T, start, batch):
     if key not in run._evals:
         run._evals[key] = E.make_evaluator(cfg, sc, run.devices)
     m = run._evals[key](R.apply(cfg, run.params, u), sc)
-    total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True))(m)
+    total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True), train=True)(m)
     return float(jnp.mean(total))
 
 
@@ -513,15 +569,23 @@ def heldout(run: Run, candidates: dict) -> dict:
     n, T = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
     norm = run.norm("test", n, T)
     cost = make_cost(run.tc, norm)
+    # both tracking measures, each normalised by the paper gains' mean (the cost's is "tracking")
+    kinds = {}
+    for kind in ("ise", "itae"):
+        tk = copy.deepcopy(run.tc)
+        tk["cost"]["tracking"] = kind
+        kinds[kind] = make_cost(tk, normalizers(run.evaluate(run.u0, "test", n, T), tk))
     out = {}
     for name, u in candidates.items():
         m = run.evaluate(u, "test", n, T)
         _, terms = cost(jax.tree.map(jnp.asarray, m))
+        for kind, c in kinds.items():
+            terms[f"tracking_{kind}"] = c(jax.tree.map(jnp.asarray, m))[1]["tracking"]
         terms = jax.tree.map(np.asarray, terms)
         ok = ~np.asarray(m.diverged)
         conv = np.where(np.asarray(m.converged)[:3].all(0), np.asarray(m.conv_time)[:3].max(0), np.nan)
         row = {"failure_rate": float(1 - ok.mean())}
-        for k in ("tracking", "chatter", "effort"):
+        for k in ("tracking", "tracking_ise", "tracking_itae", "chatter", "effort"):
             v = terms[k][ok]
             row[k] = {"mean": float(v.mean()) if v.size else None,
                       "p95": float(np.percentile(v, 95)) if v.size else None}
@@ -533,17 +597,21 @@ def heldout(run: Run, candidates: dict) -> dict:
     return out
 
 
-def heldout_markdown(table: dict, n: int, T: float) -> str:
+def heldout_markdown(table: dict, n: int, T: float, tracking: str = "ise") -> str:
+    """The held-out table; ``tracking`` names the cost's measure (the one the tuning minimised)."""
     f = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
-    lines = [f"Held-out comparison: {n} `test` scenarios, {T:g} s, exact controller. Tracking, "
-             "chattering and effort are normalised by the paper gains' means on the same scenarios "
-             "(paper = 1.000); convergence time is the last position channel's, over scenarios "
-             "whose x, y, z all settle.", "",
-             "| gains | tracking mean | tracking p95 | chattering mean | chattering p95 | effort mean "
+    lines = [f"Held-out comparison: {n} `test` scenarios, {T:g} s, exact controller. Tracking (ISE "
+             "and ITAE, both position + attitude as in the cost; the tuning minimised "
+             f"{tracking.upper()}), chattering and effort are normalised by the paper gains' means "
+             "on the same scenarios (paper = 1.000); convergence time is the last position "
+             "channel's, over scenarios whose x, y, z all settle.", "",
+             "| gains | tracking ISE mean | tracking ISE p95 | tracking ITAE mean | tracking ITAE p95 "
+             "| chattering mean | chattering p95 | effort mean "
              "| conv. time mean (s) | conv. time p95 (s) | failure rate |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in table.items():
-        lines.append(f"| {name} | {f(r['tracking']['mean'])} | {f(r['tracking']['p95'])} | "
+        lines.append(f"| {name} | {f(r['tracking_ise']['mean'])} | {f(r['tracking_ise']['p95'])} | "
+                     f"{f(r['tracking_itae']['mean'])} | {f(r['tracking_itae']['p95'])} | "
                      f"{f(r['chatter']['mean'])} | {f(r['chatter']['p95'])} | {f(r['effort']['mean'])} | "
                      f"{f(r['conv_time']['mean'])} | {f(r['conv_time']['p95'])} | "
                      f"{r['failure_rate']:.2%} |")
