@@ -4,6 +4,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -280,6 +281,33 @@ def test_chattering_multiplier_follows_validation_and_is_traced(tmp_path):
     np.testing.assert_allclose(float(l2) - float(l1), 1.5 * float(t1["chatter"]), rtol=1e-4)
 
 
+def test_starting_gains_that_diverge_everywhere_stop_with_the_reason(tmp_path):
+    """The printed ASTLSMC gains diverge at 0.26 s on every scenario: no scale to normalise by."""
+    tc = _tiny(base={"surface": "lsmc"}, tune={"params": ["rho", "eps", "tau"], "bounds": {}})
+    with pytest.raises(TU.TuningError, match="the starting gains diverge on all 4 reference scenarios"):
+        TU.train(TU.Run(tc, jax.devices()[:2]), tmp_path)
+
+
+SCRIPTS = ["tune_default.py", "fair_comparison.py", "pareto_chattering.py"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_tuning_scripts_run_at_smoke_size(script, tmp_path):
+    here = Path(__file__).parents[1] / "tuning"
+    p = subprocess.run([sys.executable, str(here / script), "--quick"], cwd=tmp_path,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    if script == "fair_comparison.py":
+        rows = json.loads((tmp_path / "runs/fair_comparison/fair_comparison.json").read_text())
+        assert set(rows) == {"itsmc", "lsmc", "tsmc"}
+        assert all("tuned (gradient)" in r for r in rows.values())   # every surface tuned
+        assert "start gains" in rows["lsmc"]                         # from tuning/lsmc_start.toml
+        assert (tmp_path / "runs/fair_comparison/compare_tuned/table.md").exists()
+    if script == "pareto_chattering.py":
+        assert (tmp_path / "runs/pareto_chattering/pareto.png").exists()
+
+
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "jaxsmc.cli", *args], capture_output=True, text=True)
 
@@ -316,7 +344,6 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
 
 
 def test_tuning_folder_default_is_the_packaged_default():
-    from pathlib import Path
     import tomllib
 
     here = Path(__file__).parents[1] / "tuning" / "default.toml"

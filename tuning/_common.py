@@ -25,13 +25,26 @@ def quick(tc: dict) -> dict:
     return tc
 
 
+class TuneFailed(RuntimeError):
+    """``jaxsmc tune`` stopped; the message is its last line (why)."""
+
+
 def tune(tc: dict, out: Path) -> Path:
-    """Write ``tc`` to ``out/tune.toml`` and run ``jaxsmc tune`` on it; returns ``out``."""
+    """Write ``tc`` to ``out/tune.toml`` and run ``jaxsmc tune`` on it; returns ``out/run``.
+    Its output is passed through; if it fails, :class:`TuneFailed` carries its last line."""
     from jaxsmc.io import toml_dumps
 
     out.mkdir(parents=True, exist_ok=True)
     cfg = out / "tune.toml"
     cfg.write_text(toml_dumps(tc))
-    subprocess.run([sys.executable, "-m", "jaxsmc.cli", "tune", "--config", str(cfg), "--out",
-                    str(out / "run")], check=True)
+    p = subprocess.Popen([sys.executable, "-m", "jaxsmc.cli", "tune", "--config", str(cfg),
+                          "--out", str(out / "run")], stderr=subprocess.PIPE)
+    tail = b""
+    for chunk in iter(lambda: p.stderr.read1(4096), b""):
+        sys.stderr.buffer.write(chunk)
+        sys.stderr.flush()
+        tail = (tail + chunk)[-4096:]
+    if p.wait() != 0:
+        lines = [ln for ln in tail.decode(errors="replace").replace("\r", "\n").splitlines() if ln.strip()]
+        raise TuneFailed(lines[-1] if lines else f"jaxsmc tune exited with {p.returncode}")
     return out / "run"

@@ -338,7 +338,8 @@ def cmd_tune(args):
     except KeyboardInterrupt:
         sys.stderr.write(f"\ninterrupted: continue with  jaxsmc tune --resume {out}\n")
         raise SystemExit(130) from None
-    candidates = {"paper": run.u0, "tuned (gradient)": res["u"]}
+    start = "paper" if not tc["base"]["gains"] else "start gains"   # what the costs are normalised by
+    candidates = {start: run.u0, "tuned (gradient)": res["u"]}
     budget = steps * run.pad(tc["scenarios"]["batch"])
     es = None
     if tc["baseline"]["method"] == "es":
@@ -360,14 +361,14 @@ def cmd_tune(args):
     before = experiment.run(raw)
     after_raw = load_gains_into(raw, out / "gains.toml")
     after = experiment.run(after_raw)
-    paths += plots.figures({"paper gains": before, "tuned gains": after},
+    paths += plots.figures({"paper gains" if start == "paper" else start: before, "tuned gains": after},
                            {"t": before["t"], "r": before["r"]}, out / "before_after")
     md = TU.heldout_markdown(table, n_test, T, tc["cost"]["tracking"])
     rep = ["# Tuning report", "", f"Tuned: {', '.join(p.name for p in run.params)} of "
            f"{tc['base']['surface']} on '{tc['scenarios']['family']}' scenarios; {steps} steps of "
            f"{run.pad(tc['scenarios']['batch'])} scenarios ({budget} rollouts), surrogate "
            f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode. Best on validation at "
-           f"step {res['step']} (val cost {res['val']['total']:.3f}; paper = "
+           f"step {res['step']} (val cost {res['val']['total']:.3f}; {start} = "
            f"{run.cost_of(run.u0, 'val', tc['scenarios']['val'], T)['total']:.3f}).",
            "" if es is None else f"ES baseline: {es['iters']} iterations, {es['rollouts']} rollouts.",
            "", md, "![loss](fig_loss.png)", "", "![gains](fig_gains.png)", "",

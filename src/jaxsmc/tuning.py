@@ -230,8 +230,14 @@ def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
 
 
 def normalizers(m: Metrics, tc: dict, train: bool = False) -> dict:
-    """Means of the raw terms under the starting gains (never zero)."""
+    """Means of the raw terms under the starting gains (never zero), over the scenarios that did
+    not diverge; :class:`TuningError` if they all did (there is no scale to normalise by)."""
     ok = ~np.asarray(m.diverged)
+    if not ok.any():
+        raise TuningError(f"the starting gains diverge on all {ok.size} reference scenarios (the "
+                          f"earliest at t = {float(np.min(np.asarray(m.t_div))):.3g} s), so the cost "
+                          "has no scale to normalise by; start from gains that stabilise the loop "
+                          "(base.gains = FILE, or --gains FILE)")
     t = jax.tree.map(np.asarray, _raw_terms(m, tc, train))
     mean = lambda a: np.maximum(np.mean(a[..., ok], axis=-1), 1e-12)  # noqa: E731
     return {"position": float(mean(t["position"])), "attitude": float(mean(t["attitude"])),
@@ -602,8 +608,8 @@ def heldout_markdown(table: dict, n: int, T: float, tracking: str = "ise") -> st
     f = lambda v: "—" if v is None else f"{v:.3f}"  # noqa: E731
     lines = [f"Held-out comparison: {n} `test` scenarios, {T:g} s, exact controller. Tracking (ISE "
              "and ITAE, both position + attitude as in the cost; the tuning minimised "
-             f"{tracking.upper()}), chattering and effort are normalised by the paper gains' means "
-             "on the same scenarios (paper = 1.000); convergence time is the last position "
+             f"{tracking.upper()}), chattering and effort are normalised by the starting gains' means "
+             "on the same scenarios (= 1.000; the paper gains unless `base.gains` names others); convergence time is the last position "
              "channel's, over scenarios whose x, y, z all settle.", "",
              "| gains | tracking ISE mean | tracking ISE p95 | tracking ITAE mean | tracking ITAE p95 "
              "| chattering mean | chattering p95 | effort mean "
