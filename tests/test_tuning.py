@@ -213,7 +213,7 @@ def test_failed_validation_rolls_back_to_the_best_gains(tmp_path):
     """A validation with a diverged scenario restores the best gains and halves the step size."""
     tc = _tiny(optim={"steps": 6, "val_every": 2, "rollback": 3.0})
     run = TU.Run(tc, jax.devices()[:2])
-    scripted = iter([(0, 1.0), (1, 0.5), (0, 0.9)])   # (diverged, total) at steps 2, 4, 6
+    scripted = iter([(0, 2.0), (0, 1.0), (1, 0.5), (0, 0.9)])   # (diverged, total) at start, steps 2, 4, 6
 
     def fake_val(u, split, n, T):
         failures, total = next(scripted)
@@ -233,6 +233,29 @@ def test_failed_validation_rolls_back_to_the_best_gains(tmp_path):
     assert any(not np.array_equal(g[k][4], g[k][1]) for k in g.files)   # and step 5 moves on
     ck = np.load(tmp_path / "checkpoint.npz")
     assert float(ck["lr_scale"]) == 0.5
+
+
+def test_the_starting_gains_are_kept_when_tuning_only_makes_them_worse(tmp_path):
+    tc = _tiny(optim={"steps": 4, "val_every": 2, "rollback": 0.0})
+    run = TU.Run(tc, jax.devices()[:2])
+    scripted = iter([(0, 1.0), (0, 2.0), (1, 0.5)])   # start, steps 2 and 4: never better
+    run.cost_of = lambda u, split, n, T: dict(zip(("failures", "total"), next(scripted)),
+                                              tracking=1.0, chatter=1.0)
+    out = TU.train(run, tmp_path)
+    assert out["step"] == 0
+    for k in out["u"]:
+        np.testing.assert_array_equal(np.asarray(out["u"][k]), np.asarray(run.u0[k]))
+
+
+def test_soft_cap_known_answers():
+    t = jnp.asarray([0.0, 1.0, 10.0, 10.0 * np.e, 1e4])
+    np.testing.assert_allclose(np.asarray(TU.soft_cap(t, 10.0)),
+                               [0.0, 1.0, 10.0, 20.0, 10.0 * (1 + np.log(1e3))], rtol=1e-12)
+    slope = jax.vmap(jax.grad(lambda x: TU.soft_cap(x, 10.0)))(jnp.asarray([9.999, 10.001, 100.0]))
+    np.testing.assert_allclose(np.asarray(slope), [1.0, 1 / 1.0001, 0.1], rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(TU.soft_cap(t, 0.0)), np.asarray(t))
+    with pytest.raises(ConfigError, match="cost.term_cap: 0 .off. or at least 1"):
+        TU.validate({"cost": {"term_cap": 0.5}})
 
 
 def test_validation_order_and_moment_reset():

@@ -50,7 +50,7 @@ if __name__ == "__main__":
         if surface in START:
             tc["base"]["gains"] = str(START[surface])
         raw = config.load(tc["base"]["preset"], surface=surface, overrides=tc["base"]["set"],
-                          gains_file=tc["base"]["gains"] or None)
+                          gains_file=tc["base"].get("gains") or None)
         label = experiment.SURFACE_LABELS[surface]
         try:
             run = _common.tune(tc, root / surface)

@@ -8,7 +8,8 @@ reference batch of training scenarios at the same horizon, so 1.0 means "as good
         + w_e \frac{1}{4}\sum_j \frac{E_j}{E_{j,0}} + w_\zeta \frac{1}{6}\sum_i \frac{\zeta_{1,i}(T)}{\zeta_{1,i,0}(T)} + w_s\Big(\sigma\big(\tfrac{\max_{x,y,z} \mathrm{peak}_i - e_{safe}}{0.1\,e_{safe}}\big)
         + \sigma\big(\tfrac{\max_{\phi,\theta} \mathrm{peak}_i - a_{safe}}{0.1\,a_{safe}}\big) + [\text{diverged}]\Big)
 
-with :math:`\sigma` = softplus, :math:`P = \sum_{x,y,z}` ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the
+with every term passed through :func:`soft_cap` (``cost.term_cap``: linear up to 10, i.e. 10
+times the paper's value, logarithmic above), :math:`\sigma` = softplus, :math:`P = \sum_{x,y,z}` ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the
 chattering index (total variation per second), :math:`E_j` the effort of input j and
 :math:`\zeta_{1,i}(T)` the adaptive switching gain at the end of the rollout (``w_adapt``: its
 drift, eq. 13, makes the chattering of a long run grow although a short one looks calm). The
@@ -65,7 +66,7 @@ SCHEMA = {
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
     "cost": {"tracking": "itae", "w_position": 1.0, "w_attitude": 0.25, "w_chatter": 0.5,
              "w_effort": 0.0, "w_adapt": 0.0, "w_safety": 1.0, "e_safe": 1.5, "a_safe": 0.8,
-             "chatter_from": 1.0, "chatter_cap": 0.0, "dual_rate": 0.0},
+             "chatter_from": 1.0, "chatter_cap": 0.0, "dual_rate": 0.0, "term_cap": 10.0},
     "optim": {"steps": 100, "lr": 0.05, "warmup": 5, "clip": 1.0, "horizons": [[0, 2.0], [40, 4.0]],
               "val_every": 10, "checkpoint_every": 10, "max_skip_share": 0.5, "rollback": 3.0,
               "gradient": "reverse", "surrogate": "ste"},
@@ -118,6 +119,9 @@ def validate(raw: dict) -> dict:
     _num("cost.chatter_from", c["chatter_from"], 0.0)
     _num("cost.chatter_cap", c["chatter_cap"], 0.0)
     _num("cost.dual_rate", c["dual_rate"], 0.0)
+    _num("cost.term_cap", c["term_cap"], 0.0)
+    if 0 < c["term_cap"] < 1:
+        raise ConfigError(f"cost.term_cap: 0 (off) or at least 1 (the paper's level), got {c['term_cap']:g}")
     if c["dual_rate"] > 0 and not (c["chatter_cap"] > 0 and c["w_chatter"] > 0):
         raise ConfigError("cost.dual_rate: needs cost.chatter_cap > 0 (the constraint) and "
                           "cost.w_chatter > 0 (the multiplier's starting value)")
@@ -200,6 +204,17 @@ def _raw_terms(m: Metrics, tc: dict, train: bool = False) -> dict:
             "chatter": chatter, "effort": m.effort, "adapt": m.zeta1_end, "safety": safety}
 
 
+def soft_cap(t, cap: float):
+    r"""A normalised term, linear up to ``cap`` and logarithmic above (0: no cap):
+    :math:`t` for :math:`t \le c`, :math:`c\,(1 + \ln(t/c))` above; continuous with its slope.
+    A scenario that diverges, or nearly, has terms thousands of times the paper's over its valid
+    part; uncapped they dominate the batch mean and its gradient, which then says nothing about
+    the other scenarios."""
+    if not cap:
+        return t
+    return jnp.where(t <= cap, t, cap * (1.0 + jnp.log(jnp.maximum(t, cap) / cap)))
+
+
 def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
     """Per-scenario cost ``(metrics, w_chatter=None) -> (total (B,), terms)`` normalised by
     ``norm``; ``w_chatter`` (may be traced) replaces ``cost.w_chatter``: the multiplier of the
@@ -218,10 +233,11 @@ def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
             "adapt": jnp.mean(t["adapt"] / norm["adapt"][:, None], axis=0),
             "safety": t["safety"],
         }
-        total = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]
-                 + w_c * terms["chatter"] + c["w_effort"] * terms["effort"]
-                 + c["w_adapt"] * terms["adapt"]
-                 + c["w_safety"] * terms["safety"])
+        k = {n: soft_cap(terms[n], c["term_cap"])
+             for n in ("position", "attitude", "chatter", "effort", "adapt", "safety")}
+        total = (c["w_position"] * k["position"] + c["w_attitude"] * k["attitude"]
+                 + w_c * k["chatter"] + c["w_effort"] * k["effort"] + c["w_adapt"] * k["adapt"]
+                 + c["w_safety"] * k["safety"])
         wt = c["w_position"] + c["w_attitude"]
         terms["tracking"] = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]) / wt
         return total, terms
@@ -403,8 +419,10 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     """Run (or continue) the gradient-based tuning; returns the state of the best-on-validation
     gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``.
 
-    Every ``val_every`` steps the exact controller is validated; the best gains are those with the
-    fewest diverged validation scenarios, then the lowest cost. A validation with more diverged
+    The starting gains are validated first and every ``val_every`` steps the tuned ones (exact
+    controller); the best gains, the starting ones included (so the result is never worse on
+    validation than the start), are those with the fewest diverged validation scenarios, then
+    (with ``cost.chatter_cap``) the least chattering above the cap, then the lowest cost. A validation with more diverged
     scenarios than the best, or a cost above ``optim.rollback`` times the best, rolls the gains
     back to the best, zeroes Adam's moments and halves the step size from then on (short training
     rollouts cannot see every failure that a long validation rollout shows)."""
@@ -437,6 +455,9 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     t0 = time.perf_counter() - (history[-1]["wall_s"] if history else 0.0)
     n_val = tc["scenarios"]["val"]
     T_eval = tc["eval"]["T"]
+    if best is None:   # the starting gains are the first candidate: the result is never worse
+        best = {"step": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval),
+                "u": {k: np.asarray(a).tolist() for k, a in run.u0.items()}}
     for step in range(start, o["steps"]):
         loss, terms, g = run.value_and_grad(u, step, w_c)
         gnorm = float(optax.tree.norm(g))
@@ -453,7 +474,7 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
             row.update(val_total=v["total"], val_tracking=v["tracking"], val_chatter=v["chatter"],
                        val_failures=v["failures"])
             w_c = dual_step(w_c, v["chatter"], tc)
-            if _better(v, best and best["val"], cap):
+            if _better(v, best["val"], cap):
                 best = {"step": step + 1, "val": v, "u": {k: np.asarray(a).tolist() for k, a in u.items()}}
             elif o["rollback"] and (v["failures"] > best["val"]["failures"]
                                     or v["total"] > o["rollback"] * best["val"]["total"]):
@@ -481,8 +502,6 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     _write_history(out / "history.csv", history)
     write_npz(out / "gains_history.npz", **{k: np.asarray([h[k] for h in gains_hist])
                                             for k in gains_hist[0]} if gains_hist else {})
-    best = best or {"step": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval),
-                    "u": {k: np.asarray(a).tolist() for k, a in run.u0.items()}}
     return {"u": {k: jnp.asarray(np.asarray(v), run.u0[k].dtype) for k, v in best["u"].items()},
             "step": best["step"], "val": best["val"], "final_u": u, "history": history}
 
@@ -529,8 +548,8 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
     state = opt.init(jnp.asarray(x))
     rng = np.random.default_rng(tc["scenarios"]["seed"] + 12345)
     T = run.horizon(tc["optim"]["steps"] - 1)
-    best = None
     n_val, T_eval = sc_cfg["val"], tc["eval"]["T"]
+    best = {"iter": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval), "x": x.copy()}
     for it in range(iters):
         start = it * batch
         eps = rng.standard_normal((b["pairs"], x.size))
@@ -546,7 +565,7 @@ def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict
         x = x + np.asarray(upd)
         if (it + 1) % max(1, iters // 4) == 0 or it + 1 == iters:
             v = run.cost_of(unravel(jnp.asarray(x, flat0.dtype)), "val", n_val, T_eval)
-            if _better(v, best and best["val"], tc["cost"]["chatter_cap"]):
+            if _better(v, best["val"], tc["cost"]["chatter_cap"]):
                 best = {"iter": it + 1, "val": v, "x": x.copy()}
         if progress is not None:
             progress(it + 1, iters)
