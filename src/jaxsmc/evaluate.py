@@ -219,9 +219,9 @@ def make_value_and_grad(cfg: Config, example: S.Scenarios, devices, cost: Callab
         return jnp.sum(total), {k: jnp.sum(v) for k, v in terms.items()}
 
     def local(d, c, sc, *args):
-        # cast the replicated differentiated leaves to varying once, here: their gradient is
-        # then one psum, not an all-reduce per use inside every step of the scan
-        c = dataclasses.replace(c, **vary_like(d, sc))
+        # cast the replicated config to varying once, here: the gradient is then one psum, not an
+        # all-reduce per use inside every step of the scan
+        c = vary_like(dataclasses.replace(c, **d), sc)
         if _tile(sc.n, tile) == sc.n:
             total, terms = per_tile(c, sc, args)
         else:
