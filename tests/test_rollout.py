@@ -115,26 +115,27 @@ def test_chattering_index_from_a_start_time():
 
 
 def test_chattering_of_a_long_rollout_estimated_from_a_short_one():
-    """tv_head + tv_rate continued: a 3 s stream predicts the 10 s stream's index (steady tail)."""
+    """tv_head + tv_rate continued: a 2 s stream predicts the 5 s stream's index (steady tail)."""
     dt = 1e-3
 
     def stream(n):
         t = np.arange(n) * dt
-        u = np.where(t < 1.0, 5.0 * t, 5.0 + 0.5 * np.sign(np.sin(2 * np.pi * 250 * t + 0.1)))
+        u = np.where(t < 0.5, 10.0 * t, 5.0 + 0.5 * np.sign(np.sin(2 * np.pi * 250 * t + 0.1)))
         return np.stack([u, 2 * u, u, u], 1), np.zeros((n, 6))
 
-    U, e = stream(3000)
-    short = _stream(e, U, tv_from=1.5)
-    head = np.sum(np.abs(np.diff(U, axis=0))[np.arange(1, 3000) * dt < 1.5], axis=0)
+    U, e = stream(2000)
+    short = _stream(e, U, tv_from=1.0)
+    head = np.sum(np.abs(np.diff(U, axis=0))[np.arange(1, 2000) * dt < 1.0], axis=0)
     np.testing.assert_allclose(np.asarray(short.tv_head), head, rtol=1e-9)
-    U10, e10 = stream(10000)
-    full10 = np.asarray(_stream(e10, U10).tv_rate)
-    est = np.asarray(TU.chatter_estimate(short, 1.5, 10.0))
-    np.testing.assert_allclose(est, full10, rtol=2e-3)
-    # the short rollout's own index is far from the long one's: the head weighs 3x too much
-    assert np.all(np.abs(np.asarray(_stream(e, U).tv_rate) / full10 - 1) > 0.03)
-    np.testing.assert_allclose(np.asarray(TU.chatter_estimate(_stream(e, U), 0.0, 10.0)),
-                               np.asarray(_stream(e, U).tv_rate), rtol=1e-12)
+    U5, e5 = stream(5000)
+    full5 = np.asarray(_stream(e5, U5).tv_rate)
+    np.testing.assert_allclose(np.asarray(TU.chatter_estimate(short, 1.0, 5.0)), full5, rtol=2e-3)
+    # the short rollout's own index is far from the long one's (its transient weighs 2.5x more),
+    # and with t_c = 0 the estimate is that own index
+    own = _stream(e, U)
+    assert np.all(np.abs(np.asarray(own.tv_rate) / full5 - 1) > 0.03)
+    np.testing.assert_allclose(np.asarray(TU.chatter_estimate(own, 0.0, 5.0)),
+                               np.asarray(own.tv_rate), rtol=1e-12)
 
 
 def test_metrics_known_answers():
