@@ -23,6 +23,18 @@ def test_same_key_same_batch_and_prefix_stability():
         np.testing.assert_array_equal(a[k][25:35], c[k], err_msg=k)  # scenario i is scenario i
 
 
+def test_next_batch_does_not_recompile():
+    """A tuning draws a batch every few steps: the same spec and size must reuse the compiled
+    sampler, for any key and start (a retrace cost 1.4 s a batch of 256)."""
+    spec = S.validate_spec(ALL)
+    S.sample(S.split_key(0, "train"), spec, 16)
+    sampler = S._sampler(S._freeze(spec))
+    size = sampler._cache_size()
+    for seed, start in ((0, 16), (3, 160)):
+        S.sample(S.split_key(seed, "val"), S.validate_spec(ALL), 16, start=start)
+    assert sampler._cache_size() == size
+
+
 def test_known_values_do_not_drift():
     """The same seed gives the same numbers on every machine (threefry, float32 draws)."""
     sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), 3)

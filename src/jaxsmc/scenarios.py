@@ -33,6 +33,7 @@ independent streams.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -211,12 +212,27 @@ def split_key(seed: int, split: str):
     return jax.random.fold_in(jax.random.key(seed), SPLITS[split])
 
 
+def _freeze(spec: dict) -> tuple:
+    """A validated spec as a hashable value (lists become tuples), to key the compiled sampler."""
+    return tuple((fam, tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in table.items()))
+                 for fam, table in spec.items())
+
+
+@functools.lru_cache(maxsize=32)
+def _sampler(frozen: tuple):
+    """Compiled ``(key, indices (n,)) -> draws`` for one spec: built once per spec, so drawing a
+    new batch (a tuning draws one every few steps) does not retrace or recompile."""
+    spec = {fam: {k: list(v) if isinstance(v, tuple) else v for k, v in table} for fam, table in frozen}
+    return jax.jit(jax.vmap(lambda key, i: _draw_one(jax.random.fold_in(key, i), spec),
+                            in_axes=(None, 0)))
+
+
 def sample(key, spec: dict, n: int, start: int = 0) -> Scenarios:
     """Scenarios ``start … start+n-1`` of the stream ``key`` (see :func:`split_key`)."""
     if n < 1:
         raise ConfigError(f"scenario count must be positive, got {n}")
     idx = jnp.arange(start, start + n, dtype=jnp.int32)
-    draws = jax.jit(jax.vmap(lambda i: _draw_one(jax.random.fold_in(key, i), spec)))(idx)
+    draws = _sampler(_freeze(spec))(key, idx)
     last = lambda a: jnp.moveaxis(a, 0, -1)  # noqa: E731  (batch becomes the minor axis)
     draws = jax.tree.map(last, draws)
     return Scenarios(index=idx, seed=draws.pop("seed"), **draws)
