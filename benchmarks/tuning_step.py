@@ -1,12 +1,17 @@
 """Times of one tuning gradient: reverse mode (nested checkpointing) against forward mode (jvp
 sensitivities), and one optimiser step over 256 scenarios x 20 s against a forward evaluation of
-the same batch. Prints a table; run on an idle machine:  python benchmarks/tuning_step.py"""
+the same batch, and the gradient's peak memory at several horizons. Prints a table; run on an idle
+machine:  python benchmarks/tuning_step.py"""
 
 import argparse
 import time
 
-import jax
+import dataclasses
 
+import jax
+import jax.numpy as jnp
+
+from jaxsmc.bench import _peak_bytes
 from jaxsmc.evaluate import configure_cpu_devices
 
 configure_cpu_devices()
@@ -67,6 +72,22 @@ def main():
     print(f"| case ({devs[0].platform} x{len(devs)}) | seconds |\n|---|---|")
     for name, t in rows:
         print(f"| {name} | {t:.3f} |")
+    print(f"\n| gradient, {a.batch} scenarios, horizon (s) | peak memory (MiB) |\n|---|---|")
+    for T in (a.horizon / 4, a.horizon / 2, a.horizon):
+        print(f"| {T:g} | {gradient_peak_bytes(tc, devs, T) / 2**20:.0f} |")
+
+
+def gradient_peak_bytes(tc, devs, T):
+    """XLA's peak memory (arguments, outputs, temporaries) of the compiled training gradient."""
+    tc = {**tc, "optim": {**tc["optim"], "horizons": [[0, T]]}}
+    run = TU.Run(tc, devs)
+    norm = run.norm("train", run.pad(tc["scenarios"]["batch"]), T, train=True)
+    base = dataclasses.replace(run.cfg(T, train=True), ops=run.ops)
+    sc = run.train_batch(0)
+    fn = E.make_value_and_grad(base, sc, devs, TU.make_cost(tc, norm, train=True), has_aux=True,
+                               n_args=1, wrt=R.FIELDS)
+    w = jnp.asarray(tc["cost"]["w_chatter"], jnp.float32)
+    return _peak_bytes(fn.lower(R.apply(base, run.params, run.u0), sc, w).compile())
 
 
 if __name__ == "__main__":

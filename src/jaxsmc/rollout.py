@@ -175,9 +175,12 @@ def rollout(cfg: Config, *, store: bool = True, decimate: int = 1,
         decimate: log every ``decimate``-th sample (must divide ``n_steps``).
         checkpoint: for reverse-mode gradients of metrics-only rollouts: a segment length L
             dividing ``n_steps`` (0 picks :func:`segment_length`). The scan runs over segments of
-            L samples, each segment and each step under ``jax.checkpoint`` (nested
-            checkpointing): the backward pass keeps n/L + L carries instead of every step's
-            intermediates, so memory is flat in the horizon, for about one more forward pass.
+            L samples, each under ``jax.checkpoint``: the forward pass keeps the n/L carries at
+            segment starts, and the backward pass re-runs one segment at a time, keeping that
+            segment's L steps of intermediates while it goes back through them. Memory grows
+            as √n instead of n, for one more forward pass. (Checkpointing each step as well, to
+            keep L carries instead of L steps' intermediates, took a third forward pass and was
+            15-20 % slower for the tuning gradient; docs/performance.md.)
     """
     n = cfg.sim.n_steps
     if decimate < 1 or n % decimate:
@@ -190,7 +193,7 @@ def rollout(cfg: Config, *, store: bool = True, decimate: int = 1,
         L = segment_length(n) if checkpoint == 0 else checkpoint
         if L < 1 or n % L:
             raise ValueError(f"checkpoint segment {L} must divide n_steps={n}")
-        inner = jax.checkpoint(lambda c, k: (step(c, k)[0], None))
+        inner = lambda c, k: (step(c, k)[0], None)  # noqa: E731
 
         @jax.checkpoint
         def segment(c, k0):
