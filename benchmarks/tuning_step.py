@@ -1,4 +1,4 @@
-"""Times of one tuning gradient: reverse mode (nested checkpointing) against forward mode (jvp
+"""Times of one tuning gradient: reverse mode (segment checkpointing) against forward mode (jvp
 sensitivities), and one optimiser step over 256 scenarios x 20 s against a forward evaluation of
 the same batch, and the gradient's peak memory at several horizons. Prints a table; run on an idle
 machine:  python benchmarks/tuning_step.py"""

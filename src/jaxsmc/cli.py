@@ -468,7 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="throughput of the paper closed loop, forward and gradient",
                        description="Time the full paper closed loop on batches of paper-family "
                        "scenarios: scenario-steps per second, forward and forward + reverse-mode "
-                       "gradient (nested checkpointing), compile time apart, peak memory, devices.")
+                       "gradient (segment checkpointing), compile time apart, peak memory, devices.")
     p.add_argument("--batches", type=_int_list, default=[1, 64, 1024, 4096, 16384],
                    help="comma-separated batch sizes")
     p.add_argument("--dtypes", type=_choice_list(["float32", "float64"]),
