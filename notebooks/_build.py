@@ -1,6 +1,9 @@
-"""Build the notebooks from their cell sources (run: python notebooks/_build.py; then execute them
-with `python -m jaxsmc.notebooks` or the test). Cells are plain strings below so diffs stay readable."""
+"""Build the notebooks from their cell sources: ``python notebooks/_build.py`` writes them,
+``python notebooks/_build.py --execute`` also runs each at full size in a fresh kernel and keeps
+the outputs (needs nbclient and ipykernel, in the test extras). Cells are plain strings below so
+diffs stay readable."""
 
+import sys
 from pathlib import Path
 
 import nbformat
@@ -138,6 +141,10 @@ for step in range(3 if SMALL else 40):
         print(f"step {step:2d} loss {float(val):.4f} tracking {float(tr):.3f} chattering {float(ch):.3f}")
 plt.plot(np.array(hist)); plt.legend(["loss", "tracking", "chattering"]); plt.xlabel("step"); plt.show()
 print({k: np.round(np.asarray(v), 2) for k, v in R.values(u, params).items()})'''),
+("md", """This bare loop has none of `jaxsmc tune`'s guards (soft-capped cost terms, validation with
+the exact controller, best-on-validation gains, rollback): a step can land on gains under which a
+training scenario diverges, and the loss spikes by orders of magnitude before the next steps
+recover. Clipping the gradient's norm keeps that step from throwing the gains far."""),
 ("md", "## Held-out comparison with the exact controller"),
 ("code", '''from jaxsmc import evaluate as E
 T_test = 3.0 if SMALL else 20.0
@@ -223,14 +230,23 @@ for p in plots.figures(runs, ref, "out_04")[1:2]:
 }
 
 
-def build():
+def build(execute: bool = False):
     for name, cells in NB.items():
         nb = nbformat.v4.new_notebook()
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
         nb.cells = [nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
                     for kind, src in cells]
+        if execute:  # in a scratch directory, so the files a notebook writes stay out of the repo
+            import tempfile
+
+            import nbclient
+
+            print(f"executing {name} ...", flush=True)
+            with tempfile.TemporaryDirectory() as tmp:
+                nbclient.NotebookClient(nb, timeout=1800, kernel_name="python3",
+                                        resources={"metadata": {"path": tmp}}).execute()
         nbformat.write(nb, HERE / f"{name}.ipynb")
 
 
 if __name__ == "__main__":
-    build()
+    build(execute="--execute" in sys.argv[1:])
