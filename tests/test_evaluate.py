@@ -86,6 +86,23 @@ def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields():
         E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, wrt=("gain",))
 
 
+@pytest.mark.slow
+def test_checkpointed_gradient_memory_grows_as_the_square_root_of_the_horizon():
+    """Four times the horizon: the segment-checkpointed gradient's temporaries grow about twice
+    (sqrt 4), those of the gradient without checkpointing about four times."""
+    sc = S.sample(S.split_key(0, "train"), S.load_spec("paper"), 8)
+    cost = lambda m: jnp.sum(m.ise, 0)  # noqa: E731
+
+    def temp_bytes(T, checkpoint):
+        cfg = jaxsmc.build(jaxsmc.load("paper", overrides=[f"sim.T={T}"]), np.float32)
+        vg = E.make_value_and_grad(cfg, sc, jax.devices()[:1], cost, checkpoint=checkpoint)
+        return vg.lower(cfg, sc).compile().memory_analysis().temp_size_in_bytes
+
+    ck = temp_bytes(1.6, 0) / temp_bytes(0.4, 0)
+    full = temp_bytes(1.6, None) / temp_bytes(0.4, None)
+    assert ck < 2.6 and full > 3.5, (ck, full)
+
+
 def test_batched_scenarios_equal_one_by_one_rollouts():
     cfg, spec = _cfg(), S.load_spec("mixed")
     sc, met = E.evaluate(cfg, spec, n=6, devices=jax.devices()[:2], chunk=6)
