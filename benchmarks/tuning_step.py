@@ -4,9 +4,8 @@ the same batch, and the gradient's peak memory at several horizons. Prints a tab
 machine:  python benchmarks/tuning_step.py"""
 
 import argparse
-import time
-
 import dataclasses
+import time
 
 import jax
 import jax.numpy as jnp
