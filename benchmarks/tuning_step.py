@@ -32,6 +32,16 @@ def best(fn, *a, repeats=2):
     return t
 
 
+def tuning_config(horizon, batch, **optim):
+    """The default tuning config at one training horizon and batch size; the chattering
+    estimate's start is capped at half the horizon, so that short horizons stay valid."""
+    tc = TU.default_config()
+    tc["optim"].update(horizons=[[0, horizon]], **optim)
+    tc["scenarios"]["batch"] = batch
+    tc["cost"]["chatter_from"] = min(tc["cost"]["chatter_from"], horizon / 2)
+    return tc
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=256)
@@ -42,17 +52,11 @@ def main():
     devs = jax.devices()
     rows = []
     for mode in ("reverse", "forward"):
-        tc = TU.default_config()
-        tc["optim"]["gradient"] = mode
-        tc["optim"]["horizons"] = [[0, a.modes_horizon]]
-        tc["scenarios"]["batch"] = a.modes_batch
-        run = TU.Run(tc, devs)
+        run = TU.Run(tuning_config(a.modes_horizon, a.modes_batch, gradient=mode), devs)
         t = best(lambda u: run.value_and_grad(u, 0)[2], run.u0)
         rows.append((f"gradient, {mode} mode, {a.modes_batch} x {a.modes_horizon:g} s, "
                      f"{sum(v.size for v in run.u0.values())} parameters", t))
-    tc = TU.default_config()
-    tc["optim"]["horizons"] = [[0, a.horizon]]
-    tc["scenarios"]["batch"] = a.batch
+    tc = tuning_config(a.horizon, a.batch)
     run = TU.Run(tc, devs)
     sc = run.train_batch(0)
     fwd = E.make_evaluator(run.cfg(a.horizon), sc, devs)
@@ -73,12 +77,12 @@ def main():
         print(f"| {name} | {t:.3f} |")
     print(f"\n| gradient, {a.batch} scenarios, horizon (s) | peak memory (MiB) |\n|---|---|")
     for T in (a.horizon / 4, a.horizon / 2, a.horizon):
-        print(f"| {T:g} | {gradient_peak_bytes(tc, devs, T) / 2**20:.0f} |")
+        print(f"| {T:g} | {gradient_peak_bytes(tuning_config(T, a.batch), devs, T) / 2**20:.1f} |")
 
 
 def gradient_peak_bytes(tc, devs, T):
-    """XLA's peak memory (arguments, outputs, temporaries) of the compiled training gradient."""
-    tc = {**tc, "optim": {**tc["optim"], "horizons": [[0, T]]}}
+    """XLA's peak memory (arguments, outputs, temporaries) of the compiled training gradient of
+    ``tc`` (training horizon ``T``)."""
     run = TU.Run(tc, devs)
     norm = run.norm("train", run.pad(tc["scenarios"]["batch"]), T, train=True)
     base = dataclasses.replace(run.cfg(T, train=True), ops=run.ops)
