@@ -67,3 +67,24 @@ def test_help_shows_defaults():
     proc = subprocess.run([sys.executable, "-m", "jaxsmc.cli", "simulate", "--help"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and "(default: paper)" in proc.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--segment", "7"], "--segment 7 must be 0 (automatic) or a positive divisor of the 100 steps"),
+    (["--tile", "0"], "--tile must be positive, got 0"),
+])
+def test_bench_bad_tile_or_segment_is_one_line_exit_2(args, needle):
+    proc = subprocess.run([sys.executable, "-m", "jaxsmc.cli", "bench", "--horizon", "0.1",
+                           "--batches", "8", "--dtypes", "float32", *args],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+
+
+def test_bench_reports_the_tile_and_segment_it_ran(capsys):
+    assert main(["bench", "--horizon", "0.1", "--batches", "8", "--dtypes", "float32",
+                 "--tile", "2", "--segment", "20", "--repeats", "1", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["mode"], r["tile"], r["segment"]) for r in rows] == [("forward", 2, None), ("grad", 2, 20)]
+    assert all(r["batch"] == 8 and r["steps"] == 100 and r["rate"] > 0 for r in rows)

@@ -1,8 +1,12 @@
 """``jaxsmc bench``: throughput of the full paper closed loop (cascade, three loops each way,
 command filter, RK4) in scenario-steps per second, forward and forward + reverse-mode gradient
 (of a scalar cost with respect to every controller gain and the command filter's ωn: what a
-tuning differentiates, see :func:`jaxsmc.evaluate.make_value_and_grad`), for several batch sizes and both precisions. Compile time is reported apart; peak memory is XLA's
-own accounting of the compiled executable (arguments + outputs + temporaries, all devices)."""
+tuning differentiates, see :func:`jaxsmc.evaluate.make_value_and_grad`), for several batch sizes
+and both precisions. Compile time is reported apart; peak memory is XLA's of the compiled executable (arguments + outputs + temporaries, all devices).
+
+``tile`` (scenarios rolled out together per device, both modes) and ``segment`` (the gradient's
+checkpoint segment, in steps; 0 = the divisor of the step count nearest its square root) trade
+time for memory; docs/performance.md has what each costs."""
 
 from __future__ import annotations
 
@@ -16,7 +20,8 @@ import numpy as np
 
 from . import evaluate as E
 from . import scenarios as S
-from .config import build
+from .config import ConfigError, build
+from .rollout import segment_length
 
 
 def _paper_cost(m):
@@ -40,9 +45,17 @@ def _peak_bytes(compiled) -> int | None:
         return None
 
 
-def run(raw: dict, batches, dtypes, modes, devices, repeats=2, log=print) -> list[dict]:
+def run(raw: dict, batches, dtypes, modes, devices, repeats=2, log=print, tile: int = E.TILE,
+        segment: int = 0) -> list[dict]:
     """One row per (dtype, batch, mode); each row has rate (scenario-steps/s), run and compile
-    seconds, peak bytes and devices used."""
+    seconds, peak bytes, devices, tile and (gradient rows) checkpoint segment used."""
+    steps = build(raw, np.float32).sim.n_steps
+    if tile < 1:
+        raise ConfigError(f"--tile must be positive, got {tile}")
+    if segment < 0 or (segment and steps % segment):
+        raise ConfigError(f"--segment {segment} must be 0 (automatic) or a positive divisor of the "
+                          f"{steps} steps of the horizon")
+    seg = segment or segment_length(steps)
     rows = []
     spec = S.load_spec("paper")
     for dtype in dtypes:
@@ -53,18 +66,20 @@ def run(raw: dict, batches, dtypes, modes, devices, repeats=2, log=print) -> lis
             devs = devices[:max(1, min(len(devices), B))]
             Bp = math.ceil(B / len(devs)) * len(devs)
             sc = S.sample(S.split_key(0, "test"), spec, Bp)
+            t_dev = E._tile(Bp // len(devs), tile)  # the tile each device runs
             for mode in modes:
                 if mode == "forward":
-                    fn = E.make_evaluator(cfg, sc, devs)
+                    fn = E.make_evaluator(cfg, sc, devs, tile=t_dev)
                 else:
-                    fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost)
+                    fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost, checkpoint=seg, tile=t_dev)
                 t = time.perf_counter()
                 compiled = fn.lower(cfg, sc).compile()
                 t_compile = time.perf_counter() - t
                 t_run = _timed(compiled, cfg, sc, repeats=repeats)
                 row = dict(dtype=dtype, batch=Bp, mode=mode, devices=len(devs), steps=steps,
                            run_s=t_run, compile_s=t_compile, rate=Bp * steps / t_run,
-                           peak_bytes=_peak_bytes(compiled))
+                           peak_bytes=_peak_bytes(compiled), tile=t_dev,
+                           segment=seg if mode == "grad" else None)
                 rows.append(row)
                 log(row)
     jax.config.update("jax_enable_x64", False)

@@ -268,7 +268,7 @@ def _choice_list(choices):
 
 def cmd_bench(args):
     from . import bench
-    from .evaluate import select_devices
+    from .evaluate import TILE, select_devices
 
     if not args.overrides or not any(o.startswith("sim.T=") for o in args.overrides):
         args.overrides = [*args.overrides, f"sim.T={args.horizon}"]
@@ -276,13 +276,17 @@ def cmd_bench(args):
     devices = select_devices(args.devices)
     log = (lambda r: None) if args.json else (lambda r: sys.stderr.write(
         f"  {r['dtype']} batch {r['batch']} {r['mode']}: {r['rate']:.3g} scenario-steps/s\n"))
-    rows = bench.run(raw, args.batches, args.dtypes, args.modes, devices, repeats=args.repeats, log=log)
+    tile = TILE if args.tile is None else args.tile
+    rows = bench.run(raw, args.batches, args.dtypes, args.modes, devices, repeats=args.repeats, log=log,
+                     tile=tile, segment=args.segment)
     if args.json:
         print(bench.to_json(rows))
     else:
         T, surf = raw["sim"]["T"], raw["controller"]["surface"]
+        seg = next((r["segment"] for r in rows if r["segment"] is not None), None)
         print(f"paper closed loop ({surf}, RK4, dt {raw['sim']['dt']:g} s, horizon {T:g} s), "
-              f"{devices[0].platform} x{len(devices)}")
+              f"{devices[0].platform} x{len(devices)}, tiles of at most {tile} per device"
+              + ("" if seg is None else f", gradient checkpoint segments of {seg} steps"))
         print(bench.table(rows))
 
 
@@ -479,6 +483,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated seconds per scenario (sim.T), unless --set sim.T=... is given")
     p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
     p.add_argument("--repeats", type=int, default=2, help="timed runs per case (best is kept)")
+    p.add_argument("--tile", type=int, default=None, metavar="N",
+                   help="scenarios rolled out together on one device, both modes (default: the "
+                   "evaluator's tile)")
+    p.add_argument("--segment", type=int, default=0, metavar="L",
+                   help="gradient checkpoint segment in steps, a divisor of the step count "
+                   "(0: the divisor nearest its square root)")
     p.add_argument("--json", action="store_true", help="print JSON rows instead of the table")
     p.set_defaults(func=cmd_bench)
 
