@@ -2,7 +2,8 @@
 command filter, RK4) in scenario-steps per second, forward and forward + reverse-mode gradient
 (of a scalar cost with respect to every controller gain and the command filter's ωn: what a
 tuning differentiates, see :func:`jaxsmc.evaluate.make_value_and_grad`), for several batch sizes
-and both precisions. Compile time is reported apart; peak memory is XLA's of the compiled executable (arguments + outputs + temporaries, all devices).
+and both precisions. Compile time is reported apart; peak memory is XLA's own accounting of the
+compiled executable (arguments + outputs + temporaries, all devices).
 
 ``tile`` (scenarios rolled out together per device, both modes) and ``segment`` (the gradient's
 checkpoint segment, in steps; 0 = the divisor of the step count nearest its square root) trade
