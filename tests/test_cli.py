@@ -82,9 +82,13 @@ def test_bench_bad_tile_or_segment_is_one_line_exit_2(args, needle):
     assert len(lines) == 1 and needle in lines[0], proc.stderr
 
 
-def test_bench_reports_the_tile_and_segment_it_ran(capsys):
+def test_bench_reports_the_tile_and_segment_it_ran_and_restores_the_precision(capsys):
+    import jax
+
+    x64 = jax.config.jax_enable_x64
     assert main(["bench", "--horizon", "0.1", "--batches", "8", "--dtypes", "float32",
                  "--tile", "2", "--segment", "20", "--repeats", "1", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [(r["mode"], r["tile"], r["segment"]) for r in rows] == [("forward", 2, None), ("grad", 2, 20)]
     assert all(r["batch"] == 8 and r["steps"] == 100 and r["rate"] > 0 for r in rows)
+    assert jax.config.jax_enable_x64 == x64  # a float32 bench must not switch the process's precision

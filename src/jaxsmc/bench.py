@@ -59,31 +59,34 @@ def run(raw: dict, batches, dtypes, modes, devices, repeats=2, log=print, tile: 
     seg = segment or segment_length(steps)
     rows = []
     spec = S.load_spec("paper")
-    for dtype in dtypes:
-        jax.config.update("jax_enable_x64", dtype == "float64")
-        cfg = build(raw, np.float64 if dtype == "float64" else np.float32)
-        steps = cfg.sim.n_steps
-        for B in batches:
-            devs = devices[:max(1, min(len(devices), B))]
-            Bp = math.ceil(B / len(devs)) * len(devs)
-            sc = S.sample(S.split_key(0, "test"), spec, Bp)
-            t_dev = E._tile(Bp // len(devs), tile)  # the tile each device runs
-            for mode in modes:
-                if mode == "forward":
-                    fn = E.make_evaluator(cfg, sc, devs, tile=t_dev)
-                else:
-                    fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost, checkpoint=seg, tile=t_dev)
-                t = time.perf_counter()
-                compiled = fn.lower(cfg, sc).compile()
-                t_compile = time.perf_counter() - t
-                t_run = _timed(compiled, cfg, sc, repeats=repeats)
-                row = dict(dtype=dtype, batch=Bp, mode=mode, devices=len(devs), steps=steps,
-                           run_s=t_run, compile_s=t_compile, rate=Bp * steps / t_run,
-                           peak_bytes=_peak_bytes(compiled), tile=t_dev,
-                           segment=seg if mode == "grad" else None)
-                rows.append(row)
-                log(row)
-    jax.config.update("jax_enable_x64", False)
+    x64 = jax.config.jax_enable_x64  # restored after: the precision is a process-wide switch
+    try:
+        for dtype in dtypes:
+            jax.config.update("jax_enable_x64", dtype == "float64")
+            cfg = build(raw, np.float64 if dtype == "float64" else np.float32)
+            steps = cfg.sim.n_steps
+            for B in batches:
+                devs = devices[:max(1, min(len(devices), B))]
+                Bp = math.ceil(B / len(devs)) * len(devs)
+                sc = S.sample(S.split_key(0, "test"), spec, Bp)
+                t_dev = E._tile(Bp // len(devs), tile)  # the tile each device runs
+                for mode in modes:
+                    if mode == "forward":
+                        fn = E.make_evaluator(cfg, sc, devs, tile=t_dev)
+                    else:
+                        fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost, checkpoint=seg, tile=t_dev)
+                    t = time.perf_counter()
+                    compiled = fn.lower(cfg, sc).compile()
+                    t_compile = time.perf_counter() - t
+                    t_run = _timed(compiled, cfg, sc, repeats=repeats)
+                    row = dict(dtype=dtype, batch=Bp, mode=mode, devices=len(devs), steps=steps,
+                               run_s=t_run, compile_s=t_compile, rate=Bp * steps / t_run,
+                               peak_bytes=_peak_bytes(compiled), tile=t_dev,
+                               segment=seg if mode == "grad" else None)
+                    rows.append(row)
+                    log(row)
+    finally:
+        jax.config.update("jax_enable_x64", x64)
     return rows
 
 
