@@ -28,7 +28,7 @@ class _Halved:
     init = staticmethod(Ideal.init)
 
     @staticmethod
-    def step(state, u, params, dt):
+    def step(state, u, params, h, ops=None):
         return 0.5 * u, state, {}
 
 

@@ -91,7 +91,7 @@ def test_config_of_the_pid():
     an unknown gain and an out-of-range value name the field."""
     pid = load("pid")
     switched = load("paper", overrides=["controller.kind=pid"])
-    assert pid["controller"] == switched["controller"] == {"kind": "pid"}
+    assert pid["controller"] == switched["controller"] == {"kind": "pid", "limits": False, "tilt_max": 35.0}
     assert pid == switched
     assert pid["gains"] == {k: g.default for k, g in GAINS.items()}
     paper = load("paper")

@@ -14,7 +14,7 @@ class ConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Field:
-    """Schema of one field: ``kind`` is 'real', 'str' or 'vec' (with ``length``); range bounds
+    """Schema of one field: ``kind`` is 'real', 'int', 'bool', 'str' or 'vec' (with ``length``); range bounds
     ``lo``/``hi`` (``None`` = unbounded), open or closed; ``choices`` for strings."""
 
     kind: str
@@ -28,11 +28,15 @@ class Field:
     def describe(self) -> str:
         if self.kind == "str":
             return "one of " + ", ".join(self.choices)
+        if self.kind == "bool":
+            return "true or false"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         left = "(" if self.lo_open or self.lo is None else "["
         right = ")" if self.hi_open or self.hi is None else "]"
         rng = f"{left}{lo}, {hi}{right}"
+        if self.kind == "int":
+            return f"a whole number in {rng}"
         return f"{self.length} numbers in {rng}" if self.kind == "vec" else f"a number in {rng}"
 
 
@@ -58,8 +62,16 @@ def check_value(name: str, spec: Field, value):
         if not isinstance(value, str) or value not in spec.choices:
             raise ConfigError(f"{name}: expected {spec.describe()}, got {value!r}")
         return value
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: expected {spec.describe()}, got {value!r}")
+        return value
     if isinstance(value, bool):
         raise ConfigError(f"{name}: expected {spec.describe()}, got a boolean")
+    if spec.kind == "int" and not (
+        isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    ):
+        raise ConfigError(f"{name}: expected {spec.describe()}, got {value!r}")
     if spec.kind == "vec":
         if isinstance(value, (int, float)):
             value = [value] * spec.length  # a scalar sets every channel
@@ -84,4 +96,6 @@ def check_value(name: str, spec: Field, value):
         if spec.hi is not None and (v > spec.hi or (spec.hi_open and v == spec.hi)):
             raise ConfigError(f"{where}: {v:g} is out of range; expected {spec.describe()}")
         out.append(v)
+    if spec.kind == "int":
+        return int(out[0])
     return out if spec.kind == "vec" else out[0]

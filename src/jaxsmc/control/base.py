@@ -22,10 +22,15 @@ Register a new family with :func:`jaxsmc.registry.register_controller`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._math import arcsin_clipped, norm
+from .._pytree import pytree_dataclass
+from .._schema import Field
 from . import references
 
 
@@ -87,3 +92,63 @@ def position_feedforward(ddr_p, vel, p):
 def no_adaptive_gains(batch_like: jax.Array) -> jax.Array:
     """Zeros ``(6, *batch)``: what a controller without adaptive gains reports."""
     return jnp.zeros((6,) + batch_like.shape[1:], batch_like.dtype)
+
+
+# --- limits of a real airframe (saturation-aware control) ---------------------------------------
+
+LIMIT_FIELDS = {
+    "limits": Field("bool"),
+    "tilt_max": Field("real", 0.0, 90.0, True, True),
+}
+"""``[controller]`` keys of the limits every quadrotor cascade shares: ``limits`` (apply the tilt
+and thrust limits below; false: the paper's laws exactly) and ``tilt_max`` (degrees)."""
+LIMIT_DEFAULTS = {"limits": False, "tilt_max": 35.0}
+
+
+@pytree_dataclass(static=("actuator",))
+class Limits:
+    """What a saturation-aware controller knows of its limits: the tilt limit (rad), the range of
+    the collective thrust :math:`[U_{1,min}, U_{1,max}]` (N) and the actuator (static) with its
+    parameters, whose ``realize`` gives the input a command settles to."""
+
+    tilt_max: jax.Array
+    U1_min: jax.Array
+    U1_max: jax.Array
+    actuator: Any
+    act_params: Any
+
+    def realize(self, U, ops):
+        return self.actuator.realize(U, self.act_params, ops)
+
+
+def limits_of(cfg, tilt_max_deg: float, enabled: bool):
+    """The :class:`Limits` of ``cfg``'s actuator (None when ``enabled`` is false). The thrust
+    range is the actuator's ``thrust_range(params)`` (the ideal actuator has none: ``[0, inf)``)."""
+    if not enabled:
+        return None
+    dtype = cfg.x0.dtype
+    act = cfg.actuator
+    lo, hi = act.thrust_range(cfg.actuator_params) if hasattr(act, "thrust_range") else (0.0, np.inf)
+    as_arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return Limits(as_arr(np.radians(tilt_max_deg)), as_arr(lo), as_arr(hi), act, cfg.actuator_params)
+
+
+def limit_force(u, lim: Limits, m, g, ops):
+    r"""Tilt and thrust limits of the position loop's force command :math:`u = (u_x, u_y, u_z)`
+    (N), with priority to the vertical (as PX4's position controller):
+
+    .. math::
+        u_z' = \mathrm{clip}(u_z,\; \max(U_{1,min}, 10^{-3} m g),\; U_{1,max}), \qquad
+        h' = h\,\min\!\Big(1,\; \frac{\min(u_z'\tan\vartheta_{max},\;
+              \sqrt{U_{1,max}^2 - u_z'^2})}{\lVert h\rVert}\Big)
+
+    for the horizontal part :math:`h = (u_x, u_y)`, so that :math:`\lVert u'\rVert \le U_{1,max}`
+    and the tilt of :math:`u'` is at most :math:`\vartheta_{max}`. Returns :math:`u'`."""
+    ux, uy, uz = jnp.unstack(u)
+    uz = ops.clip(uz, jnp.maximum(lim.U1_min, 1e-3 * m * g), lim.U1_max)
+    tiny = jnp.finfo(u.dtype).tiny
+    reach = jnp.sqrt(jnp.maximum(lim.U1_max * lim.U1_max - uz * uz, tiny))
+    h_max = jnp.minimum(uz * jnp.tan(lim.tilt_max), reach)
+    h = jnp.sqrt(ux * ux + uy * uy + tiny)
+    scale = ops.clip(h_max / h, 0.0, 1.0)
+    return jnp.stack([ux * scale, uy * scale, uz])

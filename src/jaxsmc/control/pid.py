@@ -59,8 +59,8 @@ state; the memory advances by forward Euler, :math:`I_{k+1} = \mathrm{clip}(I_k 
 :math:`\omega_d \Delta t < 2`). Starting memory: :math:`I_0 = 0`, :math:`w_0 = \epsilon_0`.
 
 The law is smooth in the gains and the state except at the clamp (and eq. (3)'s arcsin clip), so
-its gradients are those of an ordinary smooth loop; ``ops`` (the sliding-mode surrogates) is
-accepted and not used.
+its gradients are those of an ordinary smooth loop; of ``ops`` (the surrogates) it uses only the
+clips of the limits.
 """
 
 from __future__ import annotations
@@ -76,15 +76,21 @@ from .._pytree import pytree_dataclass
 from .._schema import nonneg, pos
 from ..dynamics.quadrotor import PlantParams, coupling
 from .base import (
+    LIMIT_DEFAULTS,
+    LIMIT_FIELDS,
+    Limits,
     attitude_command,
     cat,
     groups,
+    limit_force,
+    limits_of,
     no_adaptive_gains,
     nominal_plant,
     position_feedforward,
     reference,
 )
 from .gains import Gains, GainSpec
+from .surrogates import EXACT
 
 GAINS: dict[str, GainSpec] = {
     "kp": GainSpec(
@@ -135,10 +141,12 @@ presets/pid.toml says where they come from."""
 
 @pytree_dataclass
 class PIDParams:
-    """What the PID knows: its gains and the nominal plant model (drag, inertias, coupling)."""
+    """What the PID knows: its gains, the nominal plant model (drag, inertias, coupling) and its
+    limits (None without ``limits``)."""
 
     gains: Gains
     plant: PlantParams
+    limits: Limits | None = None
 
 
 class PIDState(NamedTuple):
@@ -162,12 +170,17 @@ def _inner(err, integ, w, g: Gains, dt):
 
 @dataclasses.dataclass(frozen=True)
 class CascadedPID:
-    """Cascaded PID: P on position → velocity PID → eq. (3) → P on attitude → rate PID."""
+    """Cascaded PID: P on position → velocity PID → eq. (3) → P on attitude → rate PID. With
+    ``limits``, the force command passes :func:`jaxsmc.control.base.limit_force` (tilt limit,
+    thrust range, vertical first) before eq. (3), as in PX4."""
+
+    limits: bool = False
+    tilt_max: float = 35.0
 
     name = "pid"
     logged = ("e",)
-    fields = {}
-    field_defaults = {}
+    fields = dict(LIMIT_FIELDS)
+    field_defaults = dict(LIMIT_DEFAULTS)
 
     # --- configuration -------------------------------------------------------------------------
     @staticmethod
@@ -177,11 +190,10 @@ class CascadedPID:
 
     @staticmethod
     def from_config(section: dict) -> CascadedPID:
-        return CascadedPID()
+        return CascadedPID(limits=section["limits"], tilt_max=section["tilt_max"])
 
-    @staticmethod
-    def params(cfg) -> PIDParams:
-        return PIDParams(cfg.gains, nominal_plant(cfg))
+    def params(self, cfg) -> PIDParams:
+        return PIDParams(cfg.gains, nominal_plant(cfg), limits_of(cfg, self.tilt_max, self.limits))
 
     @staticmethod
     def adaptive_gains(cs: PIDState) -> jax.Array:
@@ -200,10 +212,13 @@ class CascadedPID:
         return e_p, eps_p, a_ff, ang, rate, (r, dr, ddr)
 
     @staticmethod
-    def _attitude(u, ang, rate, ref_t, g_a: Gains):
-        """Eq. (3), then the attitude loop up to the inner PID:
+    def _attitude(u, ang, rate, ref_t, g_a: Gains, params: PIDParams, ops=None):
+        """The limits (if any), eq. (3), then the attitude loop up to the inner PID:
         ``(U1, cmd, e_a, eps_a, alpha_ff)``."""
         r, dr, ddr = ref_t
+        if params.limits is not None:
+            p = params.plant
+            u = limit_force(u, params.limits, p.m, p.g, ops or EXACT)
         U1, cmd = attitude_command(u, r[1][0])
         zero = jnp.zeros_like(cmd)
         e_a = ang - cat(cmd, r[1])
@@ -217,7 +232,7 @@ class CascadedPID:
         g_p, g_a = params.gains.split()
         _, eps_p, a_ff, ang, rate, ref_t = self._position(x, t, ref, p, g_p)
         u = p.m * (a_ff + g_p.kv * eps_p)  # the step-0 force: I = 0, D = 0
-        eps_a = self._attitude(u, ang, rate, ref_t, g_a)[3]
+        eps_a = self._attitude(u, ang, rate, ref_t, g_a, params, ops)[3]
         return PIDState(i_p=jnp.zeros_like(eps_p), i_a=jnp.zeros_like(eps_a), w_p=eps_p, w_a=eps_a)
 
     def step(self, cs: PIDState, x, t, ref, params: PIDParams, dt, ops=None):
@@ -229,7 +244,9 @@ class CascadedPID:
         g_p, g_a = params.gains.split()
         e_p, eps_p, a_ff, ang, rate, ref_t = self._position(x, t, ref, p, g_p)
         fb_p, i_p, w_p = _inner(eps_p, cs.i_p, cs.w_p, g_p, dt)
-        U1, cmd, e_a, eps_a, alpha_ff = self._attitude(p.m * (a_ff + fb_p), ang, rate, ref_t, g_a)
+        U1, cmd, e_a, eps_a, alpha_ff = self._attitude(
+            p.m * (a_ff + fb_p), ang, rate, ref_t, g_a, params, ops
+        )
         fb_a, i_a, w_a = _inner(eps_a, cs.i_a, cs.w_a, g_a, dt)
         alpha = alpha_ff + fb_a + jnp.split(p.c, [3])[1] * rate - coupling(rate, p)
         U = cat(U1[None], alpha / p.f)

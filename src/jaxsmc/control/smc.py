@@ -19,6 +19,28 @@ Command filter (reading) for :math:`\phi_d, \theta_d`: :math:`\ddot\phi_f = \ome
 :math:`i \in \{\phi,\theta,\psi\}` tracks :math:`(\phi_f, \theta_f, \psi_d)`:
 :math:`U_{2,3,4} = (a_{eq} + u_{sw})/f_{1,2,3}` with :math:`a_{eq} = \ddot r_i + c_i\omega_i
 - \text{coupling}_i + \text{acc\_corr}_i` (eqs. 10, 12).
+
+Saturation-aware (``[controller] limits = true``; with ``false``, the default, the laws above
+exactly): the force command passes :func:`jaxsmc.control.base.limit_force` (tilt limit, thrust
+range, vertical first) before eq. (3), and the input the actuator will settle to,
+:math:`\bar U` = ``realize``:math:`(U)` (the rotors' desaturation), is compared with the command.
+The excess :math:`\Delta = \bar a - a` of the realised over the commanded acceleration of each
+channel (m/s², rad/s²) enters :math:`\dot S = u_{sw} + \Delta` on the nominal model, and
+``anti_windup`` chooses what the memory does with it:
+
+* ``off``: nothing (the paper's laws, which wind up: :math:`v` and :math:`\zeta_1` grow against a
+  :math:`\Delta` no input can remove);
+* ``backcalc``: back-calculation (Åström and Hägglund, *PID Controllers*, 1995, §3.5) on the
+  super-twisting integral, :math:`\dot v = -\zeta_2\,\mathrm{sign}(S) + \Delta/T_t` with
+  :math:`T_t` = ``aw_time`` (s);
+* ``conditioned``: conditioning of the surface's integral (Hanus, Kinnaert and Henrotte,
+  Automatica 23, 1987): :math:`\dot I = \lambda_1\mathrm{sig}(e)^{\gamma_1} +
+  \lambda_2\mathrm{sig}(\dot e)^{\gamma_2} - \Delta`, so that :math:`\dot S = u_{sw}`: the
+  surface follows what the airframe can do and neither :math:`v` nor :math:`\zeta_1` sees the
+  saturation (needs a surface with an integral, ``itsmc``).
+
+Both schemes also stop the growth of :math:`\zeta_1` on a channel while it saturates,
+:math:`|\Delta| > 10^{-3}` (conditional adaptation: :math:`\dot\zeta_1 \le 0` there).
 """
 
 from __future__ import annotations
@@ -31,11 +53,23 @@ import jax.numpy as jnp
 
 from .. import registry
 from .._pytree import pytree_dataclass
-from .._schema import Field
+from .._schema import ConfigError, Field, pos
 from ..dynamics.quadrotor import PlantParams, coupling
 from . import surfaces as _surfaces  # noqa: F401  (registers the built-in surfaces)
 from . import switching as _switching  # noqa: F401  (registers the built-in switching laws)
-from .base import attitude_command, cat, groups, nominal_plant, position_feedforward, reference
+from .base import (
+    LIMIT_DEFAULTS,
+    LIMIT_FIELDS,
+    Limits,
+    attitude_command,
+    cat,
+    groups,
+    limit_force,
+    limits_of,
+    nominal_plant,
+    position_feedforward,
+    reference,
+)
 from .gains import Gains
 from .surrogates import EXACT, Ops
 from .switching import STState
@@ -43,11 +77,16 @@ from .switching import STState
 
 @pytree_dataclass
 class ControllerParams:
-    """What the controller knows: its gains, the nominal plant model and the command-filter ωn (rad/s)."""
+    """What the controller knows: its gains, the nominal plant model, the command-filter ωn (rad/s)
+    and its :class:`~jaxsmc.control.base.Limits` (None without ``limits``)."""
 
     gains: Gains
     plant: PlantParams
     wn: jax.Array
+    limits: Limits | None = None
+
+
+ANTI_WINDUP = ("off", "backcalc", "conditioned")
 
 
 class ControllerState(NamedTuple):
@@ -82,11 +121,27 @@ class SlidingMode:
     surface: str = "itsmc"
     switching: str = "adaptive_st"
     ops: Ops = EXACT
+    limits: bool = False
+    tilt_max: float = 35.0
+    anti_windup: str = "off"
+    aw_time: float = 0.05
 
     name = "smc"
     logged = ("e", "S", "zeta1")
-    fields = {"surface": Field("str"), "switching": Field("str")}
-    field_defaults = {"surface": "itsmc", "switching": "adaptive_st"}
+    fields = {
+        "surface": Field("str"),
+        "switching": Field("str"),
+        **LIMIT_FIELDS,
+        "anti_windup": Field("str", choices=ANTI_WINDUP),
+        "aw_time": pos(),
+    }
+    field_defaults = {
+        "surface": "itsmc",
+        "switching": "adaptive_st",
+        **LIMIT_DEFAULTS,
+        "anti_windup": "off",
+        "aw_time": 0.05,
+    }
 
     # --- configuration -------------------------------------------------------------------------
     @staticmethod
@@ -105,12 +160,32 @@ class SlidingMode:
         return specs
 
     @staticmethod
-    def from_config(section: dict) -> SlidingMode:
-        return SlidingMode(surface=section["surface"], switching=section["switching"])
+    def validate(section: dict, raw: dict) -> None:
+        """Cross-field checks: anti-windup needs the limits; conditioning needs an integral."""
+        aw = section["anti_windup"]
+        if aw != "off" and not section["limits"]:
+            raise ConfigError(f"controller.anti_windup: {aw!r} needs controller.limits = true")
+        if aw == "conditioned" and section["surface"] != "itsmc":
+            raise ConfigError(
+                "controller.anti_windup: 'conditioned' acts on the surface's integral; "
+                f"surface {section['surface']!r} has none (use 'backcalc' or surface 'itsmc')"
+            )
 
     @staticmethod
-    def params(cfg) -> ControllerParams:
-        return ControllerParams(cfg.gains, nominal_plant(cfg), cfg.wn)
+    def from_config(section: dict) -> SlidingMode:
+        return SlidingMode(
+            surface=section["surface"],
+            switching=section["switching"],
+            limits=section["limits"],
+            tilt_max=section["tilt_max"],
+            anti_windup=section["anti_windup"],
+            aw_time=section["aw_time"],
+        )
+
+    def params(self, cfg) -> ControllerParams:
+        return ControllerParams(
+            cfg.gains, nominal_plant(cfg), cfg.wn, limits_of(cfg, self.tilt_max, self.limits)
+        )
 
     @staticmethod
     def adaptive_gains(cs: ControllerState) -> jax.Array:
@@ -143,6 +218,8 @@ class SlidingMode:
         surf_p = self._surf.init(pos - r[0], vel - dr[0], g_p)
         st_p, st_a = self._sw.init(g_p), self._sw.init(g_a)
         u, *_ = self._position(pos, vel, r, dr, ddr, surf_p, st_p, g_p, params.plant, ops)
+        if params.limits is not None:
+            u = limit_force(u, params.limits, params.plant.m, params.plant.g, ops)
         _, cmd = attitude_command(u, r[1][0])
         ra = cat(cmd, r[1])
         dra = cat(jnp.zeros_like(cmd), dr[1])
@@ -160,7 +237,9 @@ class SlidingMode:
         st_p, st_a = cs.st_p, cs.st_a
         pos, vel, ang, rate = groups(x)
         u, e_p, de_p, S_p, dsurf_p = self._position(pos, vel, r, dr, ddr, cs.surf_p, st_p, g_p, p, ops)
-        U1, cmd = attitude_command(u, r[1][0])
+        lim = params.limits
+        u_lim = u if lim is None else limit_force(u, lim, p.m, p.g, ops)
+        U1, cmd = attitude_command(u_lim, r[1][0])
 
         wn = params.wn
         filt_acc = wn * wn * (cmd - cs.filt_angle) - 2.0 * wn * cs.filt_rate
@@ -175,6 +254,13 @@ class SlidingMode:
 
         dst_p = self._sw.deriv(S_p, st_p, g_p, ops.group(0, 3))
         dst_a = self._sw.deriv(S_a, st_a, g_a, ops.group(3, 6))
+        if lim is not None and self.anti_windup != "off":
+            U_bar = lim.realize(U, ops)
+            U1_bar, torque_bar = jnp.split(U_bar, [1])
+            excess_p = (u_lim * (U1_bar[0] / U1) - u) / p.m
+            excess_a = (torque_bar - U[1:]) * p.f
+            dsurf_p, dst_p = self._anti_windup(excess_p, dsurf_p, dst_p)
+            dsurf_a, dst_a = self._anti_windup(excess_a, dsurf_a, dst_a)
         euler = lambda a, da: a + dt * da  # noqa: E731
         nxt = ControllerState(
             surf_p=jax.tree.map(euler, cs.surf_p, dsurf_p),
@@ -186,6 +272,19 @@ class SlidingMode:
         )
         signals = dict(e=cat(e_p, e_a), de=cat(de_p, de_a), S=cat(S_p, S_a), zeta1=cs.zeta1, att_cmd=cmd)
         return U, nxt, signals
+
+    def _anti_windup(self, excess, dsurf, dst):
+        r"""Memory derivatives of one group under the anti-windup scheme, given the excess
+        :math:`\Delta` ``(3, *batch)`` of realised over commanded acceleration."""
+        sat = jnp.abs(excess) > 1e-3  # m/s², rad/s²: above float32 rounding of the realised input
+        fields = getattr(dst, "_fields", ())
+        if "zeta1" in fields:
+            dst = dst._replace(zeta1=jnp.where(sat, jnp.minimum(dst.zeta1, 0.0), dst.zeta1))
+        if self.anti_windup == "backcalc" and "v" in fields:
+            dst = dst._replace(v=dst.v + excess / self.aw_time)
+        if self.anti_windup == "conditioned":
+            dsurf = dsurf - excess
+        return dsurf, dst
 
 
 registry.register_controller(SlidingMode())

@@ -10,6 +10,11 @@ the config) chooses what rollouts use:
   surrogate: :math:`\mathrm{sign}(s) \to \tanh(s/\varphi)`, so
   :math:`\partial\,\mathrm{sign}(s) = \varphi^{-1}\,\mathrm{sech}^2(s/\varphi)`; and
   :math:`\mathrm{sig}(x)^\gamma \to x\,(x^2 + \delta^2)^{(\gamma-1)/2}` (derivative in x and in γ).
+* limits (:meth:`Ops.clip`, used by the tilt and thrust limits and the rotor allocation): exact,
+  or in ``ste`` the derivative of the soft clip
+  :math:`\ell + w\,\mathrm{softplus}((x-\ell)/w) - w\,\mathrm{softplus}((x-h)/w)`,
+  :math:`w` = ``clip_share`` :math:`\cdot(h - \ell)`, which is nonzero past the limits, so a
+  gradient sees them;
 * ``smooth``: the surrogates replace the laws in the forward pass too (a boundary-layer controller);
   its gradients are exact derivatives of a smooth function, which finite differences confirm.
 
@@ -40,6 +45,23 @@ def _smooth_sign(x, phi):
 
 def _smooth_sig(x, a, delta):
     return x * jnp.exp(0.5 * (a - 1.0) * jnp.log(x * x + delta * delta))
+
+
+def _smooth_clip(x, lo, hi, w):
+    return lo + w * (jax.nn.softplus((x - lo) / w) - jax.nn.softplus((x - hi) / w))
+
+
+@jax.custom_jvp
+def _ste_clip(x, lo, hi, w):
+    return jnp.clip(x, lo, hi)
+
+
+@_ste_clip.defjvp
+def _ste_clip_jvp(primals, tangents):
+    x, lo, hi, w = primals
+    dx, dlo, dhi, _ = tangents
+    a, b = jax.nn.sigmoid((x - lo) / w), jax.nn.sigmoid((x - hi) / w)
+    return jnp.clip(x, lo, hi), (a - b) * dx + (1.0 - a) * dlo + b * dhi
 
 
 @jax.custom_jvp
@@ -81,6 +103,7 @@ class Ops:
     mode: str = "exact"
     phi: tuple = DEFAULT_PHI
     delta: tuple = DEFAULT_DELTA
+    clip_share: float = 0.05
 
     def group(self, lo: int, hi: int) -> Ops:
         return dataclasses.replace(self, phi=self.phi[lo:hi], delta=self.delta[lo:hi])
@@ -97,6 +120,15 @@ class Ops:
         delta = jnp.broadcast_to(_col(self.delta, x), x.shape)
         a = jnp.broadcast_to(a, x.shape)
         return _smooth_sig(x, a, delta) if self.mode == "smooth" else _ste_sig(x, a, delta)
+
+    def clip(self, x, lo, hi):
+        r""":math:`\mathrm{clip}(x, \ell, h)` (broadcasting); see the module for the surrogate."""
+        if self.mode == "exact":
+            return jnp.clip(x, lo, hi)
+        x, lo, hi = jnp.broadcast_arrays(x, lo, hi)
+        w = self.clip_share * (hi - lo)
+        w = jnp.where(jnp.isfinite(w) & (w > 0), w, 1.0)
+        return _smooth_clip(x, lo, hi, w) if self.mode == "smooth" else _ste_clip(x, lo, hi, w)
 
 
 EXACT = Ops()

@@ -4,19 +4,33 @@ An actuator is a static object (a frozen dataclass) with
 
 * ``name``;
 * ``init(u, params) -> state``: its memory at :math:`t = 0` given the first command;
-* ``step(state, u, params, dt) -> (u_plant, state, info)``: the plant input held over the next
-  step, the next memory, and a dict of named arrays logged with the trajectory (rotor speeds and
-  the like; empty for the ideal actuator).
+* ``step(state, u, params, h, ops) -> (u_plant, state, info)``: the plant input held over the next
+  plant step ``h``, the next memory, and a dict of named arrays logged with the trajectory (rotor
+  speeds and the like; empty for the ideal actuator); ``ops`` chooses exact limits or limits with
+  surrogate derivatives (:meth:`jaxsmc.control.surrogates.Ops.clip`).
 
-``params`` is the config's ``actuator_params`` pytree. Register a new actuator with
-:func:`jaxsmc.registry.register_actuator`.
+Optionally:
+
+* ``feed(plant_params, info) -> plant_params``: plant parameters the actuator sets over the step
+  (the rotors set :math:`\Omega_r` of eq. 1);
+* ``realize(u, params, ops) -> u``: the input the actuator settles to for a held command, with its
+  limits (no lag): what a saturation-aware controller compares its command with;
+* ``fields``, ``field_defaults``, ``validate(section, raw)``, ``from_config(section)`` and
+  ``build_params(section, dtype)``: its ``[actuator]`` keys, their checks, the static instance and
+  the ``actuator_params`` pytree.
+
+Register a new actuator with :func:`jaxsmc.registry.register_actuator`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from .. import registry
+from .._schema import ConfigError, Field, nonneg, pos
+from . import rotors as R
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,8 +44,111 @@ class Ideal:
         return ()
 
     @staticmethod
-    def step(state, u, params, dt):
+    def step(state, u, params, h, ops=None):
         return u, state, {}
+
+    @staticmethod
+    def realize(u, params, ops=None):
+        return u
+
+
+@dataclasses.dataclass(frozen=True)
+class Rotors:
+    r"""Four rotors behind a mixer (:mod:`jaxsmc.dynamics.rotors`).
+
+    Per plant step: the command :math:`(U_1, U_2, U_3, U_4)` is allocated to rotor thrusts and
+    desaturated (``desaturation``), giving speed commands :math:`\omega_{cmd} = \sqrt{T/k_f}`
+    within :math:`[\omega_{min}, \omega_{max}]`; the plant receives the wrench of the current
+    rotor speeds :math:`\omega_k` (held over the step) and :math:`\Omega_r(\omega_k)`; the speeds
+    then follow :math:`\omega_{cmd}` through the motor lag (``lag``, exact discretisation), or
+    equal it at once without one. Memory: :math:`\omega` ``(4, *batch)``, started at the speeds
+    of the first command (so a hover command starts in equilibrium).
+
+    Logged: ``omega_cmd``, ``omega`` (rad/s) and ``thrust`` (N) ``(4,)`` per step, and
+    ``saturated`` (the allocation had to change the command).
+    """
+
+    layout: str = "x"
+    desaturation: str = "sequential"
+    lag: bool = True
+
+    name = "rotors"
+    fields = {
+        "layout": Field("str", choices=tuple(R.LAYOUTS)),
+        "desaturation": Field("str", choices=R.DESATURATIONS),
+        "lag": Field("bool"),
+        "kf": pos(),
+        "km": pos(),
+        "arm": pos(),
+        "w_min": nonneg(),
+        "w_max": pos(),
+        "tau_up": nonneg(),
+        "tau_down": nonneg(),
+    }
+    field_defaults = {"layout": "x", "desaturation": "sequential", "lag": True}
+
+    @staticmethod
+    def validate(section: dict, raw: dict) -> None:
+        """Cross-field checks: speed limits ordered, time constants positive where a lag is
+        asked for, thrust-to-weight above 1."""
+        if section["w_max"] <= section["w_min"]:
+            raise ConfigError(
+                f"actuator.w_max: {section['w_max']:g} rad/s must exceed actuator.w_min = {section['w_min']:g}"
+            )
+        if section["lag"]:
+            for key in ("tau_up", "tau_down"):
+                if section[key] <= 0:
+                    raise ConfigError(
+                        f"actuator.{key}: must be > 0 s with actuator.lag = true, got {section[key]:g}"
+                    )
+        weight = raw["plant"]["m"] * raw["plant"]["g"]
+        ratio = 4.0 * section["kf"] * section["w_max"] ** 2 / weight
+        if ratio <= 1.0:
+            raise ConfigError(
+                f"actuator.w_max: thrust-to-weight 4 kf w_max^2 / (m g) = {ratio:.3g} must exceed 1 "
+                "(the airframe cannot hover)"
+            )
+
+    @staticmethod
+    def from_config(section: dict) -> Rotors:
+        return Rotors(layout=section["layout"], desaturation=section["desaturation"], lag=section["lag"])
+
+    @staticmethod
+    def build_params(section: dict, dtype) -> R.RotorParams:
+        names = [f.name for f in dataclasses.fields(R.RotorParams)]
+        return R.RotorParams(**{k: np.asarray(section[k], dtype) for k in names})
+
+    def _command(self, u, p, ops):
+        T = R.desaturate(u, self.desaturation, self.layout, p, ops=ops)
+        return R.speeds(T, p), T
+
+    def realize(self, u, p, ops=None):
+        return R.mix(self._command(u, p, ops or R.EXACT)[1], self.layout, p)
+
+    def init(self, u, p):
+        return self._command(u, p, R.EXACT)[0]
+
+    def step(self, w, u, p, h, ops=None):
+        ops = ops or R.EXACT
+        w_cmd, T_cmd = self._command(u, p, ops)
+        if not self.lag:
+            w = w_cmd
+        thrust = p.kf * w * w
+        U = R.mix(thrust, self.layout, p)
+        w_next = R.lag(w, w_cmd, p, h) if self.lag else w_cmd
+        saturated = R.saturated(u, T_cmd, self.layout, p)
+        info = {"omega_cmd": w_cmd, "omega": w, "thrust": thrust, "saturated": saturated}
+        return U, w_next, info
+
+    @staticmethod
+    def thrust_range(p):
+        """The collective thrust the rotors can give, :math:`[4T_{min}, 4T_{max}]` (N)."""
+        return 4.0 * p.T_min, 4.0 * p.T_max
+
+    @staticmethod
+    def feed(plant_params, info):
+        return dataclasses.replace(plant_params, Omega_r=R.Omega_r(info["omega"]))
 
 
 registry.register_actuator(Ideal())
+registry.register_actuator(Rotors())

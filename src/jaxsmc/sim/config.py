@@ -74,6 +74,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "integrator": Field("str", choices=tuple(INTEGRATORS)),
         "x0": _any(12),
         "divergence_bound": _pos(),
+        "plant_dt": _nonneg(),
+        "delay": Field("int", 0.0),
+        "tilt_bound": Field("real", 0.0, 180.0),
     },
     "disturbance": {"amplitude": _nonneg(), "omega": _nonneg()},
     "command_filter": {"wn": _pos()},
@@ -95,6 +98,11 @@ SECTIONS = (
 )
 OPTIONAL = {"actuator": {"kind": "ideal"}}
 """Sections a config of the flat layout may lack, with what they default to."""
+FIELD_DEFAULTS = {"sim": {"plant_dt": 0.0, "delay": 0, "tilt_bound": 0.0}}
+"""Keys of the fixed sections that a config may leave out: ``sim.plant_dt`` (the plant's
+integration step, s; 0 means ``sim.dt``: the controller and the plant at one rate) and
+``sim.delay`` (measurement delay, whole controller samples) and ``sim.tilt_bound`` (degrees: a
+roll or pitch angle beyond it ends the rollout as a divergence, a tumble; 0: no such check)."""
 KIND_DEFAULTS = {"controller": "smc", "plant": "quadrotor", "actuator": "ideal"}
 SURFACES = registry.SURFACES  # the registered surfaces (callers of the flat layout read it here)
 
@@ -159,6 +167,7 @@ def _defaults(raw: dict, section: str) -> dict:
     """What a missing key of ``section`` defaults to (stage kinds, a controller's field defaults,
     gains with a default value)."""
     out = {"kind": KIND_DEFAULTS[section]} if section in KIND_DEFAULTS else {}
+    out.update(FIELD_DEFAULTS.get(section, {}))
     if section == "controller":
         out.update(getattr(_stage(raw, "controller"), "field_defaults", {}))
     if section == "gains":
@@ -203,6 +212,11 @@ def validate(raw: dict) -> dict:
     n = round(T / dt)
     if n < 1 or abs(n * dt - T) > 1e-9 * max(T, 1.0):
         raise ConfigError(f"sim.T: {T:g} s is not a whole multiple of sim.dt = {dt:g} s")
+    substeps(out["sim"])  # the controller period a whole multiple of the plant step
+    for section in ("controller", "actuator"):
+        stage = _stage(out, section)
+        if hasattr(stage, "validate"):
+            stage.validate(out[section], out)
     if out["metrics"]["cutoff_hz"] >= 0.5 / dt:
         raise ConfigError(f"metrics.cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
     if out["metrics"]["tv_from"] >= T:
@@ -210,6 +224,21 @@ def validate(raw: dict) -> dict:
             f"metrics.tv_from: must be below the horizon sim.T = {T:g} s, got {out['metrics']['tv_from']:g}"
         )
     return out
+
+
+def substeps(sim: dict) -> int:
+    """Plant steps per controller sample, ``sim.dt / sim.plant_dt`` (1 when ``plant_dt`` is 0);
+    a :class:`ConfigError` when it is not a whole number."""
+    dt, h = sim["dt"], sim["plant_dt"]
+    if h == 0:
+        return 1
+    n = round(dt / h)
+    if n < 1 or abs(n * h - dt) > 1e-9 * dt:
+        raise ConfigError(
+            f"sim.dt: the controller period {dt:g} s is not a whole multiple of the plant step "
+            f"sim.plant_dt = {h:g} s"
+        )
+    return n
 
 
 def preset_names() -> list[str]:
@@ -340,11 +369,17 @@ def load(
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
-    """Static simulation settings: step ``dt`` (s), number of samples ``n_steps``, integrator name."""
+    """Static simulation settings: controller sample period ``dt`` (s), number of samples
+    ``n_steps``, integrator name, plant steps per sample ``substeps`` (the plant integrates with
+    ``dt / substeps``, the command held), the measurement ``delay`` in samples and the
+    ``tilt_bound`` (degrees; 0: none) past which a rollout counts as diverged."""
 
     dt: float
     n_steps: int
     integrator: str = "rk4"
+    substeps: int = 1
+    delay: int = 0
+    tilt_bound: float = 0.0
 
     @property
     def T(self) -> float:
@@ -411,10 +446,17 @@ def build(raw: dict, dtype=None) -> Config:
         disturbance=disturbances.Sine(**{k: arr(v) for k, v in raw["disturbance"].items()}),
         metrics=MetricParams(**{k: arr(v) for k, v in raw["metrics"].items()}),
         divergence_bound=arr(s["divergence_bound"]),
-        sim=SimSettings(dt=s["dt"], n_steps=round(s["T"] / s["dt"]), integrator=s["integrator"]),
+        sim=SimSettings(
+            dt=s["dt"],
+            n_steps=round(s["T"] / s["dt"]),
+            integrator=s["integrator"],
+            substeps=substeps(s),
+            delay=s["delay"],
+            tilt_bound=s["tilt_bound"],
+        ),
         controller=_stage(raw, "controller").from_config(raw["controller"]),
         model=_stage(raw, "plant"),
-        actuator=actuator,
+        actuator=actuator.from_config(raw["actuator"]) if hasattr(actuator, "from_config") else actuator,
         actuator_params=(
             actuator.build_params(raw["actuator"], dtype) if hasattr(actuator, "build_params") else ()
         ),

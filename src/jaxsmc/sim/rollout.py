@@ -4,14 +4,19 @@ integrator → metrics; ``docs/architecture.md``).
 
 At sample :math:`k`, :math:`t_k = k\,\Delta t` (SPEC, discrete-time semantics):
 
-1. sensing: the controller sees :math:`y_k` = ``plant.observe``:math:`(x_k)`, plus measurement
-   noise if the config has any;
-2. the controller reads :math:`y_k`, the reference and its memory and returns its command, its
+1. sensing: the controller sees :math:`y_{k-\delta}` = ``plant.observe``:math:`(x_{k-\delta})`,
+   plus measurement noise if the config has any, with :math:`\delta` = ``sim.delay`` samples
+   (before :math:`t = \delta\,\Delta t` it sees :math:`y_0`);
+2. the controller reads it, the reference and its memory and returns its command, its
    signals (errors, :math:`S_k`, ...) and its next memory, all from values at step :math:`k`;
-3. the actuator turns the command into the plant input :math:`U_k`, with memory of its own;
-4. the plant advances by the configured integrator over :math:`[t_k, t_k + \Delta t]` with
-   :math:`U_k` held (zero-order hold) and :math:`d` evaluated at the integrator's stages;
-5. the metrics accumulate the true tracking errors and :math:`U_k`.
+3. over :math:`[t_k, t_k + \Delta t]` the command is held and the plant is sub-stepped
+   ``sim.substeps`` times with :math:`h = \Delta t/\text{substeps}`: at each sub-step the
+   actuator turns the command into the plant input (with memory of its own: motor lag; and
+   the plant parameters it sets, ``feed``: :math:`\Omega_r`), and the plant advances by the
+   configured integrator over :math:`h` with that input held and :math:`d` evaluated at the
+   integrator's stages;
+4. the metrics accumulate the true tracking errors and the plant input :math:`U_k` of the
+   sample's first sub-step.
 
 How the rollout is differentiated is the ``adjoint`` (:mod:`jaxsmc.sim.adjoint`).
 
@@ -29,6 +34,7 @@ the batch as the minor axis of every array (see :func:`jaxsmc.batch.stack`). ``j
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any, NamedTuple
 
 import jax
@@ -90,6 +96,7 @@ class Carry(NamedTuple):
     ctrl: Any
     act: Any  # actuator memory, () for the ideal actuator
     dist: Any  # disturbance memory (gust filter state), () when stateless
+    seen: Any  # the last `delay` measurements (delay, n, *batch), oldest first; () without delay
     acc: M.Accumulator
     diverged: jax.Array
     t_div: jax.Array
@@ -121,6 +128,23 @@ def _measure(cfg: Config, x, k):
     measurement noise if the config has any)."""
     y = cfg.model.observe(x)
     return y, (y if cfg.noise is None else cfg.noise(y, k))
+
+
+def _delayed(cfg: Config, buf, seen):
+    """``(what the controller sees, next buffer)``: the measurement ``sim.delay`` samples ago."""
+    if cfg.sim.delay == 0:
+        return seen, buf
+    return buf[0], jnp.concatenate([buf[1:], seen[None]])
+
+
+def _upright(cfg: Config, x):
+    """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees."""
+    names = cfg.model.state_names
+    if "phi" not in names or "theta" not in names:
+        raise registry.PluginError(f"sim.tilt_bound: plant {cfg.model.name!r} has no states phi, theta")
+    r = jnp.unstack(x)
+    bound = math.radians(cfg.sim.tilt_bound)
+    return (jnp.abs(r[names.index("phi")]) <= bound) & (jnp.abs(r[names.index("theta")]) <= bound)
 
 
 def _check_stages(cfg: Config, u, signals, U) -> None:
@@ -176,32 +200,51 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     dtype = cfg.x0.dtype
     nb = cfg.x0.ndim - 1
 
+    n_sub = cfg.sim.substeps
+    h = dt / n_sub
+    feed = getattr(act, "feed", None)
+
+    def plant_step(x, a, u_cmd, t, dist):
+        """One plant step of length ``h`` from ``t``: actuator, then integrator."""
+        U, a, info = act.step(a, u_cmd, cfg.actuator_params, h, cfg.ops)
+        # U is read by the integrator's stages, the metrics and the divergence check: its
+        # cotangent is summed once (docs/performance.md).
+        U = cotangent_once(U)
+        pp = cfg.plant if feed is None else feed(cfg.plant, info)
+        rhs = lambda s, xx: plant_rhs(xx, U, _expand(cfg.disturbance(s, dist), nb), pp)  # noqa: E731
+        return integrate(rhs, t, x, h), a, U, info
+
     def step(c: Carry, k):
         t = k.astype(dtype) * dt
-        y, seen = _measure(cfg, c.x, k)
+        y, now = _measure(cfg, c.x, k)
+        seen, seen_buf = _delayed(cfg, c.seen, now)
         # The barrier changes no value; measured, the forward pass is faster with it
         # (docs/performance.md: XLA:CPU removes barriers before fusion, so it acts on the
         # simplification passes that come first).
         u_cmd, cs, sig = jax.lax.optimization_barrier(
             ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops)
         )
-        U, act_state, act_info = act.step(c.act, u_cmd, cfg.actuator_params, dt)
+        x, act_state, U, act_info = plant_step(c.x, c.act, u_cmd, t, c.dist)
         _check_stages(cfg, u_cmd, sig, U)
-        # U is read by the integrator's stages, the metrics and the divergence check: its
-        # cotangent is summed once (docs/performance.md).
-        U = cotangent_once(U)
-        if cfg.noise is not None:  # the true tracking errors
+        if n_sub > 1:
+
+            def sub(j, xa):
+                t_j = t + j.astype(dtype) * h
+                return plant_step(*xa, u_cmd, t_j, c.dist)[:2]
+
+            x, act_state = jax.lax.fori_loop(1, n_sub, sub, (x, act_state))
+        if cfg.noise is not None or cfg.sim.delay:  # the true tracking errors
             sig = {
                 **sig,
                 "e": sig["e"] - (tracked_rows(plant, seen) - tracked_rows(plant, y)),
             }
         e = sig["e"]
-        rhs = lambda s, x: plant_rhs(x, U, _expand(cfg.disturbance(s, c.dist), nb), cfg.plant)  # noqa: E731
-        x = integrate(rhs, t, c.x, dt)
         # |x| <= bound is false for NaN too. Checking U covers the controller memory: every
         # derivative of that memory is built from quantities U_k depends on (errors, S, zeta1, the
         # attitude command), so with x_k bounded a non-finite memory shows in U_k first.
         ok = jnp.all(jnp.abs(x) <= cfg.divergence_bound, axis=0) & _all_finite(U, nb)
+        if cfg.sim.tilt_bound:  # a tumble ends the rollout too
+            ok = ok & _upright(cfg, x)
         valid = ~c.diverged & ok
         acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt)
         hold = lambda new, old: keep(valid, new, old)  # noqa: E731
@@ -212,6 +255,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
             ctrl=hold(cs, c.ctrl),
             act=hold(act_state, c.act),
             dist=cfg.disturbance.advance(c.dist, k, dt),
+            seen=hold(seen_buf, c.seen),
             acc=acc,
             diverged=c.diverged | ~ok,
             t_div=jnp.where(c.diverged | ok, c.t_div, t),
@@ -235,12 +279,15 @@ def init_carry(cfg: Config) -> Carry:
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
     act_state = act.init(u0, cfg.actuator_params)
-    U0, _, act_info = act.step(act_state, u0, cfg.actuator_params, cfg.sim.dt)
+    h = cfg.sim.dt / cfg.sim.substeps
+    U0, _, act_info = act.step(act_state, u0, cfg.actuator_params, h, cfg.ops)
+    d = cfg.sim.delay
     carry = Carry(
         x=cfg.x0,
         ctrl=cs,
         act=act_state,
         dist=cfg.disturbance.init(dtype, batch),
+        seen=jnp.broadcast_to(seen, (d,) + seen.shape) if d else (),
         acc=M.init(U0, dtype),
         diverged=jnp.zeros(batch, bool),
         t_div=jnp.full(batch, jnp.inf, dtype),

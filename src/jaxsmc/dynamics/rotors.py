@@ -1,0 +1,189 @@
+r"""Four rotors: thrust and drag torque, the mixer, allocation with desaturation, and motor lag.
+
+Rotor :math:`i` spins at :math:`\omega_i` (rad/s) and gives thrust :math:`T_i = k_f\,\omega_i^2` (N)
+along the body :math:`z` axis and a drag torque :math:`k_m\,\omega_i^2` (N m) about it.
+
+Geometry (body frame: :math:`x` forward, :math:`y` left, :math:`z` up). Rotor :math:`i` sits at
+:math:`(p_{x,i}, p_{y,i}) = \ell(\cos\alpha_i, \sin\alpha_i)` with arm :math:`\ell` (m, centre to
+rotor axis) and
+
+* ``x`` layout: :math:`\alpha = (45°, -45°, -135°, 135°)` (front left, front right, back right,
+  back left; RotorPy's numbering);
+* ``+`` layout: :math:`\alpha = (0°, -90°, 180°, 90°)` (front, right, back, left).
+
+Spin :math:`s_i = \pm 1`, default :math:`s = (1, -1, 1, -1)`: :math:`s_i = +1` for a rotor turning
+clockwise seen from above, i.e. about :math:`-z`. Its drag torque on the body is then
+:math:`+s_i k_m\omega_i^2` about :math:`z`, and the rotors' net speed about :math:`-z` is
+
+.. math::  \Omega_r = \textstyle\sum_i s_i\,\omega_i = \omega_1 - \omega_2 + \omega_3 - \omega_4,
+
+the sign with which :math:`\Omega_r` enters the gyroscopic terms :math:`+b_1\Omega_r\dot\theta`,
+:math:`-b_2\Omega_r\dot\phi` of eq. (1) (rotor angular momentum :math:`-J_r\Omega_r e_z`).
+
+Mixer: :math:`U = M\,T` with :math:`\kappa = k_m/k_f` (m)
+
+.. math::
+    U_1 = \textstyle\sum_i T_i,\quad U_2 = \sum_i p_{y,i} T_i,\quad U_3 = -\sum_i p_{x,i} T_i,
+    \quad U_4 = \kappa \sum_i s_i T_i.
+
+The four rows of :math:`M` are orthogonal in both layouts, so the allocation is
+:math:`T = M^{-1} U = M^\top \mathrm{diag}(1/\lVert M_j\rVert^2)\, U`.
+
+Shapes: per-rotor arrays are ``(4, *batch)``, wrenches ``(4, *batch)``, batch axes trailing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from .._pytree import pytree_dataclass
+from ..control.surrogates import EXACT, Ops
+
+LAYOUTS = {"x": (45.0, -45.0, -135.0, 135.0), "+": (0.0, -90.0, 180.0, 90.0)}
+DESATURATIONS = ("clip", "crazyflie", "sequential")
+SPIN = (1.0, -1.0, 1.0, -1.0)
+
+
+@pytree_dataclass
+class RotorParams:
+    """Rotor parameters (every field a leaf; scalars or per-scenario arrays).
+
+    Attributes:
+        kf: thrust coefficient, N/(rad/s)².  km: drag-torque coefficient, N m/(rad/s)².
+        arm: centre to rotor axis, m.  w_min, w_max: rotor speed limits, rad/s.
+        tau_up, tau_down: motor time constants when speeding up and slowing down, s.
+    """
+
+    kf: jax.Array
+    km: jax.Array
+    arm: jax.Array
+    w_min: jax.Array
+    w_max: jax.Array
+    tau_up: jax.Array
+    tau_down: jax.Array
+
+    @property
+    def T_min(self) -> jax.Array:
+        """Per-rotor thrust limits :math:`k_f\\omega_{min}^2`, N."""
+        return self.kf * self.w_min * self.w_min
+
+    @property
+    def T_max(self) -> jax.Array:
+        return self.kf * self.w_max * self.w_max
+
+
+def geometry(layout: str, arm):
+    """Rotor positions ``(px, py)``, each a tuple of four arrays (m)."""
+    a = [math.radians(v) for v in LAYOUTS[layout]]
+    return tuple(arm * math.cos(v) for v in a), tuple(arm * math.sin(v) for v in a)
+
+
+def _rows(layout: str, p: RotorParams, spin=SPIN):
+    """The rows of :math:`M` as tuples of four coefficients, and their squared norms."""
+    px, py = geometry(layout, p.arm)
+    kappa = p.km / p.kf
+    rows = (
+        (1.0, 1.0, 1.0, 1.0),
+        py,
+        tuple(-v for v in px),
+        tuple(s * kappa for s in spin),
+    )
+    norms = tuple(sum(c * c for c in r) for r in rows)
+    return rows, norms
+
+
+def mix(T, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
+    """Wrench :math:`U = M\\,T` ``(4, *batch)`` of rotor thrusts ``T (4, *batch)``."""
+    rows, _ = _rows(layout, p, spin)
+    Ts = jnp.unstack(T)
+    return jnp.stack([sum(c * t for c, t in zip(r, Ts)) for r in rows])
+
+
+def allocate(U, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
+    """Rotor thrusts :math:`T = M^{-1} U` ``(4, *batch)`` that give the wrench ``U`` exactly
+    (with no limits)."""
+    rows, norms = _rows(layout, p, spin)
+    w = [u / n for u, n in zip(jnp.unstack(U), norms)]
+    return jnp.stack([sum(rows[j][i] * w[j] for j in range(4)) for i in range(4)])
+
+
+def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT) -> jax.Array:
+    r"""Rotor thrusts within :math:`[T_{min}, T_{max}]` for the wrench ``U`` (4, *batch), N.
+
+    Where :math:`M^{-1}U` is within the limits every scheme returns it (the wrench exactly).
+    Otherwise:
+
+    * ``clip``: each rotor's thrust clipped to its limits (the wrench is distorted in every axis);
+    * ``crazyflie``: the Crazyflie firmware's cap (``power_distribution_quadrotor.c``): if a rotor
+      exceeds :math:`T_{max}`, all four are lowered by the excess (collective thrust is given up
+      for attitude), then clipped;
+    * ``sequential``: priorities in the spirit of PX4's sequential desaturation
+      (``ControlAllocationSequentialDesaturation``): roll and pitch torque first, then collective
+      thrust, then yaw. The roll/pitch part :math:`T_{rp} = M^{-1}(U_1, U_2, U_3, 0)` is scaled
+      about its mean until its spread fits :math:`T_{max} - T_{min}`; the collective is shifted
+      by the least amount that brings every rotor into range; the yaw part
+      :math:`M^{-1}(0,0,0,U_4)` is added scaled by the largest :math:`\alpha \in [0, 1]` that keeps
+      every rotor in range.
+
+    ``ops`` chooses the clips' derivatives: exact, or (``ste``, ``smooth``) those of a smooth clip
+    (:meth:`jaxsmc.control.surrogates.Ops.clip`) so that a gradient sees the limits.
+    """
+    lo, hi = p.T_min, p.T_max
+    lo4, hi4 = (jnp.broadcast_to(v, U.shape[1:]) for v in (lo, hi))
+    clip = lambda T: ops.clip(T, lo4, hi4)  # noqa: E731
+    if scheme == "clip":
+        return clip(allocate(U, layout, p, spin))
+    if scheme == "crazyflie":
+        T = allocate(U, layout, p, spin)
+        excess = jnp.maximum(jnp.max(T, axis=0) - hi, 0.0)
+        return clip(T - excess)
+    if scheme != "sequential":
+        raise ValueError(f"unknown desaturation {scheme!r}; known: {', '.join(DESATURATIONS)}")
+    U1, U2, U3, U4 = jnp.unstack(U)
+    zero = jnp.zeros_like(U1)
+    T_rp = allocate(jnp.stack([U1, U2, U3, zero]), layout, p, spin)
+    mean = U1 / 4.0
+    spread = jnp.max(T_rp, axis=0) - jnp.min(T_rp, axis=0)
+    room = hi - lo
+    over = spread > room
+    T_rp = jnp.where(over, mean + (T_rp - mean) * (room / jnp.where(over, spread, 1.0)), T_rp)
+    shift = jnp.clip(0.0, lo - jnp.min(T_rp, axis=0), hi - jnp.max(T_rp, axis=0))
+    T = T_rp + shift
+    yaw = allocate(jnp.stack([zero, zero, zero, U4]), layout, p, spin)
+    big = jnp.asarray(jnp.inf, U.dtype)
+    safe = jnp.where(yaw == 0, 1.0, yaw)
+    reach = jnp.where(yaw > 0, (hi - T) / safe, jnp.where(yaw < 0, (lo - T) / safe, big))
+    alpha = jnp.clip(jnp.min(reach, axis=0), 0.0, 1.0)
+    return clip(T + alpha * yaw)
+
+
+def speeds(T, p: RotorParams) -> jax.Array:
+    r"""Rotor speeds :math:`\omega = \sqrt{T/k_f}` for thrusts within the limits (rad/s); the
+    square root is guarded at 0 so its derivative stays finite."""
+    tiny = jnp.finfo(T.dtype).tiny
+    return jnp.sqrt(jnp.maximum(T / p.kf, tiny))
+
+
+def lag(w, w_cmd, p: RotorParams, h) -> jax.Array:
+    r"""First-order motor lag :math:`\tau\dot\omega = \omega_{cmd} - \omega` over a step ``h`` with
+    :math:`\omega_{cmd}` held, discretised exactly:
+    :math:`\omega^+ = \omega_{cmd} + (\omega - \omega_{cmd})\,e^{-h/\tau}`, with
+    :math:`\tau = \tau_{up}` when speeding up and :math:`\tau_{down}` when slowing down."""
+    tau = jnp.where(w_cmd >= w, p.tau_up, p.tau_down)
+    return w_cmd + (w - w_cmd) * jnp.exp(-h / tau)
+
+
+def Omega_r(w, spin=SPIN) -> jax.Array:
+    r""":math:`\Omega_r = \sum_i s_i\omega_i` ``(*batch)``, rad/s."""
+    return sum(s * v for s, v in zip(spin, jnp.unstack(w)))
+
+
+def saturated(U, T, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
+    """Whether the desaturated thrusts ``T`` miss the wrench ``U`` (relative tolerance 1e-5 of
+    the largest wrench component the rotors can give), ``(*batch)`` bool."""
+    miss = jnp.abs(mix(T, layout, p, spin) - U)
+    scale = 4.0 * p.T_max * jnp.maximum(1.0, p.arm)
+    return jnp.max(miss, axis=0) > 1e-5 * scale
