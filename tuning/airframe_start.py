@@ -48,7 +48,8 @@ def main():
     paper = jaxsmc.load("paper")["gains"]
     gains = start_gains(paper, raw["actuator"]["tau_up"])
     print(
-        f"[gains]  # the paper gains rescaled for tau = {raw['actuator']['tau_up']:g} s (tuning/airframe_start.py)"
+        f"[gains]  # the paper gains rescaled for tau = {raw['actuator']['tau_up']:g} s "
+        "(tuning/airframe_start.py)"
     )
     for key, vals in gains.items():
         print(f"{key} = {vals}")

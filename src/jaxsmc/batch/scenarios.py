@@ -22,7 +22,15 @@ family      what it draws (per scenario)
             ``angle`` (rad), ``rate`` (rad/s)
 ``noise``   Gaussian measurement noise, standard deviations ``position``, ``velocity``,
             ``angle``, ``rate``
+``rest``    a start at rest, level, hovering at the reference's starting point plus a position
+            offset in ``offset`` (m, per axis); replaces the preset's initial state (``initial``
+            offsets, if on, add to it)
 =========== ====================================================================================
+
+Airframes: a config's ``[scale]`` (:class:`~jaxsmc.sim.config.ScenarioScale`) scales what a family
+draws to the airframe: position offsets (``initial``, ``rest``) by ``length``, the disturbances of
+the translational channels by ``accel`` and of the attitude channels by ``ang_accel``. All are 1 in
+the ``paper`` preset; the airframe presets document theirs.
 
 Determinism: scenario ``i`` of a split is drawn from ``fold_in(split_key, i)`` with threefry, so it
 is the same whatever the batch size, chunking or device count, on any machine; named splits
@@ -79,6 +87,7 @@ FAMILIES: dict[str, dict[str, tuple]] = {
         "angle": (0.002, 0.0, 10.0),
         "rate": (0.01, 0.0, 1e2),
     },
+    "rest": {"offset": ([-1.0, 1.0], -1e3, 1e3)},
 }
 FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
 SPLITS = {"train": 1, "val": 2, "test": 3}
@@ -175,6 +184,7 @@ class Scenarios:
     model: Any = None  # dict(mass (B,), inertia (3,B), drag (6,B)) relative perturbations
     initial: Any = None  # dict(offset (12,B))
     noise: Any = None  # dict(std (12,B))
+    rest: Any = None  # dict(offset (3,B)) position offsets of a start at rest
 
     @property
     def n(self) -> int:
@@ -249,6 +259,8 @@ def _draw_one(key, spec: dict) -> dict:
         out["noise"] = {
             "std": jnp.asarray([n["position"], n["velocity"]] * 3 + [n["angle"], n["rate"]] * 3, jnp.float32)
         }
+    if "rest" in spec:
+        out["rest"] = {"offset": _u(k("rest"), spec["rest"]["offset"], (3,))}
     return out
 
 
@@ -315,9 +327,16 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
         if parts
         else D.Sine(jnp.zeros((1,), dtype), jnp.ones((1,), dtype))
     )
+    scale = base.scale
+    if parts:  # exact when the scales are 1
+        dist = D.Scaled(dist, jnp.concatenate([cast(scale.accel)] * 3 + [cast(scale.ang_accel)] * 3))
     x0 = jnp.broadcast_to(base.x0, base.x0.shape[:1] + (B,))
+    if sc.rest is not None:
+        x0 = _at_rest(base, cast(sc.rest["offset"]) * scale.length, B)
     if sc.initial is not None:
-        x0 = x0 + cast(sc.initial["offset"])
+        off = cast(sc.initial["offset"])
+        one = jnp.ones_like(cast(scale.length))
+        x0 = x0 + off * jnp.stack([cast(scale.length), one] * 3 + [one, one] * 3)
     plant, nominal = base.plant, None
     if sc.model is not None:
         m, J, K = (cast(sc.model[k]) for k in ("mass", "inertia", "drag"))
@@ -332,6 +351,18 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
         nominal = base.plant
     noise = None if sc.noise is None else D.MeasurementNoise(cast(sc.noise["std"]), sc.seed)
     return dataclasses.replace(base, x0=x0, disturbance=dist, plant=plant, nominal=nominal, noise=noise)
+
+
+def _at_rest(base: Config, offset, B: int):
+    """Initial states ``(12, B)`` at rest and level at the reference's starting point (yaw: the
+    reference's) plus ``offset (3, B)`` in position."""
+    from ..control import references
+
+    r0 = references.at(base.reference, jnp.zeros((), base.x0.dtype))[0]  # (x, y, z, psi, ...)
+    r0 = jnp.broadcast_to(r0.reshape(4, -1), (4, B))
+    zero = jnp.zeros((B,), base.x0.dtype)
+    px, py, pz = jnp.unstack(r0[:3] + offset)
+    return jnp.stack([px, zero, py, zero, pz, zero, zero, zero, zero, zero, r0[3], zero])
 
 
 def take(sc: Scenarios, sl) -> Scenarios:

@@ -150,5 +150,6 @@ def limit_force(u, lim: Limits, m, g, ops):
     reach = jnp.sqrt(jnp.maximum(lim.U1_max * lim.U1_max - uz * uz, tiny))
     h_max = jnp.minimum(uz * jnp.tan(lim.tilt_max), reach)
     h = jnp.sqrt(ux * ux + uy * uy + tiny)
-    scale = ops.clip(h_max / h, 0.0, 1.0)
+    # exactly 1 within the limit; h_max / h past it (a quotient that cannot blow up near h = 0)
+    scale = h_max / jnp.maximum(h, h_max)
     return jnp.stack([ux * scale, uy * scale, uz])

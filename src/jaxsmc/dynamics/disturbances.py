@@ -12,6 +12,8 @@ Array fields carry trailing batch axes (none for one scenario).
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 
@@ -129,3 +131,22 @@ class MeasurementNoise:
 
     def __call__(self, x, k):
         return x + self.std * noise.normal(self.seed, k, x.shape[0], x.dtype, stream=2)
+
+
+@pytree_dataclass
+class Scaled:
+    r"""A disturbance scaled per channel: :math:`d_i(t) = k_i\,d^{inner}_i(t)` with ``gain (6, ...)``
+    (an airframe's scale of a scenario family's magnitudes, :mod:`jaxsmc.batch.scenarios`)."""
+
+    inner: Any
+    gain: jax.Array
+
+    def init(self, dtype, batch):
+        return self.inner.init(dtype, batch)
+
+    def __call__(self, t, state=()):
+        d = self.inner(t, state)
+        return d * self.gain.reshape(self.gain.shape + (1,) * (d.ndim - self.gain.ndim))
+
+    def advance(self, state, k, dt):
+        return self.inner.advance(state, k, dt)

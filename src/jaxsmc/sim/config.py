@@ -81,6 +81,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "disturbance": {"amplitude": _nonneg(), "omega": _nonneg()},
     "command_filter": {"wn": _pos()},
     "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
+    "scale": {"length": _pos(), "accel": _nonneg(), "ang_accel": _nonneg()},
 }
 """The fixed sections. ``reference``, ``controller``, ``gains``, ``actuator`` and the ``kind`` of
 ``plant`` depend on the kinds chosen (:func:`fields_of`); ``sim.x0`` has the plant's state size."""
@@ -95,8 +96,9 @@ SECTIONS = (
     "metrics",
     "reference",
     "actuator",
+    "scale",
 )
-OPTIONAL = {"actuator": {"kind": "ideal"}}
+OPTIONAL = {"actuator": {"kind": "ideal"}, "scale": {"length": 1.0, "accel": 1.0, "ang_accel": 1.0}}
 """Sections a config of the flat layout may lack, with what they default to."""
 FIELD_DEFAULTS = {"sim": {"plant_dt": 0.0, "delay": 0, "tilt_bound": 0.0}}
 """Keys of the fixed sections that a config may leave out: ``sim.plant_dt`` (the plant's
@@ -367,6 +369,17 @@ def load(
     return validate(raw)
 
 
+@pytree_dataclass
+class ScenarioScale:
+    """How scenario families scale to an airframe (``[scale]``, :mod:`jaxsmc.batch.scenarios`):
+    position offsets by ``length``, translational disturbances by ``accel``, attitude
+    disturbances by ``ang_accel`` (all 1 in the paper preset)."""
+
+    length: jax.Array
+    accel: jax.Array
+    ang_accel: jax.Array
+
+
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
     """Static simulation settings: controller sample period ``dt`` (s), number of samples
@@ -416,6 +429,7 @@ class Config:
     actuator_params: Any = ()
     nominal: PlantParams | None = None
     noise: Any = None
+    scale: ScenarioScale = ScenarioScale(1.0, 1.0, 1.0)
     ops: Ops = EXACT
 
     @property
@@ -457,6 +471,7 @@ def build(raw: dict, dtype=None) -> Config:
         controller=_stage(raw, "controller").from_config(raw["controller"]),
         model=_stage(raw, "plant"),
         actuator=actuator.from_config(raw["actuator"]) if hasattr(actuator, "from_config") else actuator,
+        scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),
         actuator_params=(
             actuator.build_params(raw["actuator"], dtype) if hasattr(actuator, "build_params") else ()
         ),
