@@ -127,8 +127,77 @@ def cmd_evaluate(args):
 def cmd_replay(args):
     out = None if args.out is None else out_dir(args.out)
     t0 = time.perf_counter()
+    if args.dir.endswith(".toml"):  # a scenario file of jaxsmc attack
+        if args.scenario is not None:
+            raise ConfigError("--scenario goes with an evaluation directory, not a scenario file")
+        res = W.run_replay_scenario(args.dir, out)
+        print(
+            f"{args.dir}: {_status(res['metrics'])}; {res['cost']} {res['value']:.10g} "
+            f"(reported {res['reported']:.10g})"
+        )
+        _say(res["paths"], t0)
+        return
+    if args.scenario is None:
+        raise ConfigError("--scenario I is required with an evaluation directory")
     res = W.run_replay(args.dir, args.scenario, out)
     print(f"scenario {args.scenario}: {_status(res['metrics'])}")
+    _say(res["paths"], t0)
+
+
+def attack_set(args):
+    """The disturbance set of ``jaxsmc attack``: ``--bounds`` (or the defaults) with the bound
+    flags on top."""
+    from ..robust import sets
+
+    return sets.with_flags(
+        sets.load_set(args.bounds),
+        D=args.D,
+        D_rate=args.D_rate,
+        omega=None if args.omega is None else tuple(args.omega),
+        K=args.K,
+        J=args.J,
+    )
+
+
+def cmd_attack(args):
+    out = out_dir(args.out)
+    raw = _raw(args)
+    dset = attack_set(args)
+    methods = tuple(m.strip() for m in args.method.split(",") if m.strip())
+    t0 = time.perf_counter()
+
+    def show(row, total):
+        sys.stderr.write(
+            f"  {row['method']}: {row['rollouts']}/{total} rollouts, worst {args.cost} "
+            f"{row['worst']:.5g}, {row['seconds']:.1f} s\n"
+        )
+
+    try:
+        res = W.run_attack(
+            raw,
+            out,
+            dset=dset,
+            cost=args.cost,
+            methods=methods,
+            budget=args.budget,
+            starts=args.starts,
+            seed=args.seed,
+            keep=args.keep,
+            lr=args.lr,
+            sigma0=args.sigma0,
+            popsize=args.popsize,
+            devices=args.devices,
+            resume=args.resume,
+            figures=not args.no_figures,
+            progress=show,
+        )
+    except W.AttackStopped as stop:
+        sys.stderr.write(
+            f"\ninterrupted: {stop}; continue with the same command and --resume "
+            f"(jaxsmc attack ... --out {out} --resume)\n"
+        )
+        raise SystemExit(130) from None
+    print(res["table"])
     _say(res["paths"], t0)
 
 

@@ -238,10 +238,68 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=C.cmd_bench)
 
     p = sub.add_parser(
-        "replay", formatter_class=_Fmt, help="re-run one scenario of an evaluation with its full trajectory"
+        "attack",
+        parents=[common],
+        formatter_class=_Fmt,
+        help="search a bounded disturbance set for the worst scenarios of the gains",
+        description="Maximise a cost of the closed loop over a bounded set of scenarios (per "
+        "channel K sinusoids and J ramp steps with |d| <= D and |d'| <= D', model mismatch, "
+        "initial offsets, noise level; docs/robustness.md) by projected gradient ascent from "
+        "many starts, random search and CMA-ES at the same rollout budget. Writes "
+        "DIR/worst/<method>_<rank>.toml (replay with jaxsmc replay FILE.toml), history.csv, "
+        "table.md, summary.json and figures. Ctrl-C keeps the worst found so far; --resume "
+        "continues.",
     )
-    p.add_argument("dir", metavar="DIR", help="an evaluate output directory")
-    p.add_argument("--scenario", type=int, required=True, metavar="I", help="scenario index")
+    p.add_argument(
+        "--bounds",
+        metavar="SET.toml",
+        default=None,
+        help="disturbance set file (default: the defaults of docs/robustness.md)",
+    )
+    p.add_argument(
+        "--D", dest="D", type=float, default=None, help="|d_i| bound on every channel (m/s^2, rad/s^2)"
+    )
+    p.add_argument("--D-rate", dest="D_rate", type=float, default=None, help="|d_i'| bound on every channel")
+    p.add_argument(
+        "--omega",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="sinusoid frequency range (rad/s)",
+    )
+    p.add_argument("--K", type=int, default=None, help="sinusoids per channel")
+    p.add_argument("--J", type=int, default=None, help="ramp steps per channel")
+    p.add_argument("--cost", default="itae", help="itae, ise, peak, divergence or chatter")
+    p.add_argument(
+        "--method", default="gradient,random,cmaes", help="comma-separated: gradient, random, cmaes"
+    )
+    p.add_argument("--budget", type=int, default=4096, help="scenario-rollouts per method")
+    p.add_argument(
+        "--starts", type=int, default=256, help="batch size: starts of the gradient, population of the others"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts and samples")
+    p.add_argument("--keep", type=int, default=5, help="worst scenarios kept and exported per method")
+    p.add_argument("--lr", type=float, default=0.1, help="gradient step, a share of each coordinate's range")
+    p.add_argument("--sigma0", type=float, default=0.2, help="CMA-ES initial step in the unit box")
+    p.add_argument("--popsize", type=int, default=0, help="CMA-ES population per instance (0: 4 + 3 ln n)")
+    p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted attack in --out")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=C.cmd_attack)
+
+    p = sub.add_parser(
+        "replay",
+        formatter_class=_Fmt,
+        help="re-run one scenario of an evaluation, or an attack's exported scenario, with its trajectory",
+    )
+    p.add_argument(
+        "dir",
+        metavar="DIR|FILE.toml",
+        help="an evaluate output directory, or a scenario file of jaxsmc attack",
+    )
+    p.add_argument("--scenario", type=int, default=None, metavar="I", help="scenario index (with DIR)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (default DIR/replay_I)")
     p.set_defaults(func=C.cmd_replay)
     return parser

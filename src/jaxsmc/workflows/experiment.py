@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import functools
 import io
 from pathlib import Path
 
@@ -34,8 +35,9 @@ def controller_label(raw: dict) -> str:
     return c.get("kind", "controller").upper()
 
 
-def run(raw: dict, scenario=None) -> dict:
-    """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.scenarios` on top);
+def run(raw: dict, scenario=None, apply_fn=apply) -> dict:
+    """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.scenarios` on top,
+    or another batch of one that ``apply_fn(cfg, scenario)`` turns into a config);
     return numpy ``t, x, U, e, S, zeta1, valid``, ``metrics`` (a JSON-ready dict), ``t_div`` (None
     if it did not diverge) and the reference samples ``r``."""
     cfg = build(raw)
@@ -43,7 +45,7 @@ def run(raw: dict, scenario=None) -> dict:
         res = simulate(cfg)
         tr = jax.tree.map(np.asarray, res.traj)
     else:
-        res = _simulate_scenario(cfg, scenario)
+        res = _simulate_scenario(cfg, scenario, apply_fn)
         tr = jax.tree.map(lambda a: np.asarray(a)[..., 0] if np.ndim(a) > 1 else np.asarray(a), res.traj)
         res = res._replace(metrics=jax.tree.map(lambda a: np.asarray(a)[..., 0], res.metrics))
     r = np.asarray(jax.vmap(lambda t: references.at(cfg.reference, t)[0])(tr.t))
@@ -62,9 +64,9 @@ def run(raw: dict, scenario=None) -> dict:
     )
 
 
-@jax.jit
-def _simulate_scenario(cfg, scenario):
-    return rollout(apply(cfg, scenario))
+@functools.partial(jax.jit, static_argnums=2)
+def _simulate_scenario(cfg, scenario, apply_fn):
+    return rollout(apply_fn(cfg, scenario))
 
 
 def compare(raw: dict, surfaces=("itsmc", "lsmc", "tsmc")) -> dict:

@@ -1,0 +1,438 @@
+r"""The bounded disturbance set of an attack (:class:`DisturbanceSet`), its points
+(:class:`Point`), the projection onto it and the closed-loop config of a batch of points.
+
+Per channel :math:`i \in (x, y, z, \phi, \theta, \psi)` (m/s², rad/s²) a point is K sinusoids and
+J ramp steps,
+
+.. math::
+    d_i(t) = \sum_{k=1}^{K} a_{ik}\sin(\omega_{ik} t + \varphi_{ik})
+           + \sum_{j=1}^{J} s_{ij}\,\mathrm{clip}\!\Big(\frac{t - t_{ij}}{\tau}, 0, 1\Big),
+
+with :math:`a_{ik} \ge 0`, :math:`\omega_{ik} \in [\omega_{lo}, \omega_{hi}]`,
+:math:`t_{ij} \in [t_{lo}, t_{hi}]`, and the bounds of Assumption 2 enforced through
+
+.. math::
+    \sum_k a_{ik} + \sum_j |s_{ij}| \le D_i, \qquad
+    \sum_k a_{ik}\,\omega_{ik} + \sum_j |s_{ij}|/\tau \le D'_i,
+
+which imply :math:`|d_i(t)| \le D_i` and :math:`|\dot d_i(t)| \le D'_i` for every t (triangle
+inequality). A step has an infinite derivative, so a step of this set is a linear ramp of rise
+time :math:`\tau` (``rise``, s; default :math:`\max_i D_i/D'_i`, the time a full-size step takes
+at the rate bound): the ramp is the fastest change that respects :math:`D'`, and its slope is
+differentiable in :math:`t_{ij}` and :math:`s_{ij}`.
+
+Besides the disturbance, a point holds the model mismatch (relative :math:`\delta` of mass,
+inertias and drags, each in its range; the controller keeps the nominal model), offsets of the
+initial state (position m, velocity m/s, angle rad, rate rad/s, each in its range) and the standard
+deviation of the measurement noise per group (position, velocity, angle, rate; in
+:math:`[0, \sigma_{max}]`; its stream is fixed by the point's ``seed``).
+
+:func:`project` maps any point into the set: every coordinate clipped into its box, phases wrapped
+into :math:`[0, 2\pi)`, then per channel the amplitudes and step sizes scaled by
+:math:`\min(1, D_i/\Sigma_i, D'_i/\Sigma'_i)` (a radial retraction onto the two constraints; the
+Euclidean projection onto their intersection has no closed form).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._pytree import pytree_dataclass
+from .._schema import ConfigError
+from ..batch import scenarios as S
+from ..dynamics import disturbances as D
+from ..sim.config import Config, read_toml
+
+CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+OFFSET_GROUPS = ("position", "velocity", "angle", "rate")
+FLOATS = ("amp", "omega", "phase", "step_time", "step_size", "mass", "inertia", "drag", "offset", "noise")
+"""The coordinates of a point that an attack moves (``seed`` is fixed)."""
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclasses.dataclass(frozen=True)
+class DisturbanceSet:
+    """The bounds of an attack (static: hashed into the compiled programs).
+
+    K, J: sinusoids and ramp steps per channel; D, D_rate: :math:`D_i` and :math:`D'_i` per channel
+    (6-tuples); omega, step_time: ranges of the angular frequencies (rad/s) and step times (s);
+    rise: the ramp's rise time :math:`\\tau` (s); mass, inertia, drag: ranges of the relative
+    mismatch; position, velocity, angle, rate: ranges of the initial offsets; noise: the largest
+    noise standard deviation per group (position, velocity, angle, rate).
+    """
+
+    K: int = 3
+    J: int = 1
+    D: tuple = (1.0,) * 6
+    D_rate: tuple = (3.0,) * 6
+    omega: tuple = (0.2, 6.0)
+    step_time: tuple = (0.5, 4.5)
+    rise: float = 0.0  # 0: max_i D_i / D'_i
+    mass: tuple = (-0.15, 0.15)
+    inertia: tuple = (-0.15, 0.15)
+    drag: tuple = (-0.5, 0.5)
+    position: tuple = (-0.2, 0.2)
+    velocity: tuple = (-0.1, 0.1)
+    angle: tuple = (-0.1, 0.1)
+    rate: tuple = (-0.1, 0.1)
+    noise: tuple = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def tau(self) -> float:
+        """The ramp's rise time (s)."""
+        return self.rise if self.rise > 0 else max(d / r for d, r in zip(self.D, self.D_rate))
+
+    def box(self) -> tuple[dict, dict]:
+        """Lower and upper bounds of every coordinate of a point (numpy, shapes without the batch
+        axis): amplitudes in :math:`[0, D_i]`, step sizes in :math:`[-D_i, D_i]`, phases in
+        :math:`[0, 2\\pi]`, the rest their ranges."""
+        K, J = self.K, self.J
+        Dc = np.asarray(self.D, np.float64)[:, None]
+        full = lambda v, shape: np.broadcast_to(np.asarray(v, np.float64), shape).copy()  # noqa: E731
+        off = [getattr(self, g) for g in OFFSET_GROUPS]
+        # state order (x, xdot, y, ydot, z, zdot, phi, phidot, ...): position/velocity then angle/rate
+        off_lo = np.array([off[0][0], off[1][0]] * 3 + [off[2][0], off[3][0]] * 3)
+        off_hi = np.array([off[0][1], off[1][1]] * 3 + [off[2][1], off[3][1]] * 3)
+        lo = {
+            "amp": full(0.0, (6, K)),
+            "omega": full(self.omega[0], (6, K)),
+            "phase": full(0.0, (6, K)),
+            "step_time": full(self.step_time[0], (6, J)),
+            "step_size": np.broadcast_to(-Dc, (6, J)).copy(),
+            "mass": full(self.mass[0], ()),
+            "inertia": full(self.inertia[0], (3,)),
+            "drag": full(self.drag[0], (6,)),
+            "offset": off_lo,
+            "noise": full(0.0, (4,)),
+        }
+        hi = {
+            "amp": np.broadcast_to(Dc, (6, K)).copy(),
+            "omega": full(self.omega[1], (6, K)),
+            "phase": full(TWO_PI, (6, K)),
+            "step_time": full(self.step_time[1], (6, J)),
+            "step_size": np.broadcast_to(Dc, (6, J)).copy(),
+            "mass": full(self.mass[1], ()),
+            "inertia": full(self.inertia[1], (3,)),
+            "drag": full(self.drag[1], (6,)),
+            "offset": off_hi,
+            "noise": np.asarray(self.noise, np.float64),
+        }
+        return lo, hi
+
+    def dim(self) -> int:
+        """Number of scalar coordinates of one point."""
+        return sum(int(np.size(v)) for v in self.box()[0].values())
+
+    def to_toml(self) -> dict:
+        return {
+            "disturbance": {
+                "K": self.K,
+                "J": self.J,
+                "D": list(self.D),
+                "D_rate": list(self.D_rate),
+                "omega": list(self.omega),
+                "step_time": list(self.step_time),
+                "rise": self.tau,
+            },
+            "model": {k: list(getattr(self, k)) for k in ("mass", "inertia", "drag")},
+            "initial": {k: list(getattr(self, k)) for k in OFFSET_GROUPS},
+            "noise": dict(zip(OFFSET_GROUPS, self.noise)),
+        }
+
+
+@pytree_dataclass
+class Point:
+    """A batch of points of a :class:`DisturbanceSet`; every leaf has a trailing batch axis B.
+
+    amp, omega, phase ``(6, K, B)``; step_time, step_size ``(6, J, B)``; mass ``(B,)``, inertia
+    ``(3, B)``, drag ``(6, B)`` (relative); offset ``(12, B)`` (state order); noise ``(4, B)``;
+    seed ``(B,)`` uint32 (the noise stream).
+    """
+
+    amp: jax.Array
+    omega: jax.Array
+    phase: jax.Array
+    step_time: jax.Array
+    step_size: jax.Array
+    mass: jax.Array
+    inertia: jax.Array
+    drag: jax.Array
+    offset: jax.Array
+    noise: jax.Array
+    seed: jax.Array
+
+    @property
+    def n(self) -> int:
+        return int(self.seed.shape[-1])
+
+    def floats(self) -> dict:
+        """The coordinates an attack moves, by name."""
+        return {k: getattr(self, k) for k in FLOATS}
+
+    def with_floats(self, f: dict) -> Point:
+        return dataclasses.replace(self, **f)
+
+
+@pytree_dataclass
+class Ramps:
+    r"""Ramp steps :math:`d_i(t) = \sum_j s_{ij}\,\mathrm{clip}((t - t_{ij})/\tau, 0, 1)`: time,
+    size ``(6, J, *batch)`` (s, m/s² or rad/s²), rise :math:`\tau` (s, scalar). Stateless."""
+
+    time: jax.Array
+    size: jax.Array
+    rise: jax.Array
+
+    def init(self, dtype, batch):
+        return ()
+
+    def advance(self, state, k, dt):
+        return ()
+
+    def __call__(self, t, state=()):
+        return jnp.sum(self.size * jnp.clip((t - self.time) / self.rise, 0.0, 1.0), axis=1)
+
+
+def _bcast(a, like):
+    return jnp.asarray(a, like.dtype).reshape(np.shape(a) + (1,) * (like.ndim - np.ndim(a)))
+
+
+def project(dset: DisturbanceSet, p: Point) -> Point:
+    """The point of the set nearest ``p`` in the sense of the module docstring (clip, wrap,
+    radial retraction per channel). Pure; works on traced values."""
+    lo, hi = dset.box()
+    f = {}
+    for k, v in p.floats().items():
+        if k == "phase":
+            f[k] = jnp.mod(v, TWO_PI)
+        else:
+            f[k] = jnp.clip(v, _bcast(lo[k], v), _bcast(hi[k], v))
+    a, w, s = f["amp"], f["omega"], f["step_size"]
+    Dc, Rc = _bcast(np.asarray(dset.D), a[:, 0]), _bcast(np.asarray(dset.D_rate), a[:, 0])
+    level = jnp.sum(a, axis=1) + jnp.sum(jnp.abs(s), axis=1)
+    slope = jnp.sum(a * w, axis=1) + jnp.sum(jnp.abs(s), axis=1) / dset.tau
+    fi = jnp.finfo(a.dtype)
+    # a few ulps inside, so that rounding never puts a scaled point outside
+    ratio = jnp.minimum(Dc / jnp.maximum(level, fi.tiny), Rc / jnp.maximum(slope, fi.tiny)) * (1 - 8 * fi.eps)
+    scale = jnp.minimum(1.0, ratio)
+    f["amp"], f["step_size"] = a * scale[:, None], s * scale[:, None]
+    return p.with_floats(f)
+
+
+def bounds_of(dset: DisturbanceSet, p: Point) -> dict:
+    r"""Per channel the bounds a point reaches, numpy ``(6, B)``: ``level``
+    :math:`\sum_k a_{ik} + \sum_j |s_{ij}|` (:math:`\ge \max_t |d_i|`) and ``slope``
+    :math:`\sum_k a_{ik}\omega_{ik} + \sum_j |s_{ij}|/\tau` (:math:`\ge \sup_t |\dot d_i|`)."""
+    a, w, s = (np.asarray(getattr(p, k), np.float64) for k in ("amp", "omega", "step_size"))
+    return {
+        "level": a.sum(1) + np.abs(s).sum(1),
+        "slope": (a * w).sum(1) + np.abs(s).sum(1) / dset.tau,
+    }
+
+
+def sample(dset: DisturbanceSet, key, n: int, dtype=jnp.float32) -> Point:
+    """``n`` points drawn uniformly in the box of every coordinate, then :func:`project`-ed (so
+    most lie on the boundary of the amplitude constraints, where worst cases are)."""
+    lo, hi = dset.box()
+    keys = jax.random.split(key, len(FLOATS) + 1)
+    f = {
+        k: jax.random.uniform(kk, np.shape(lo[k]) + (n,), dtype)
+        * jnp.asarray(hi[k] - lo[k], dtype)[..., None]
+        + jnp.asarray(lo[k], dtype)[..., None]
+        for k, kk in zip(FLOATS, keys[:-1])
+    }
+    seed = jax.random.bits(keys[-1], (n,), jnp.uint32)
+    return project(dset, Point(**f, seed=seed))
+
+
+def to_unit(dset: DisturbanceSet, p: Point) -> np.ndarray:
+    """The coordinates of ``p`` scaled into :math:`[0, 1]` by the box, flattened: ``(dim, B)``."""
+    lo, hi = dset.box()
+    rows = []
+    for k in FLOATS:
+        v = np.asarray(getattr(p, k), np.float64)
+        width = np.where(hi[k] > lo[k], hi[k] - lo[k], 1.0)
+        rows.append(((v - lo[k][..., None]) / width[..., None]).reshape(-1, v.shape[-1]))
+    return np.concatenate(rows, axis=0)
+
+
+def from_unit(dset: DisturbanceSet, x: np.ndarray, seed, dtype=np.float32) -> Point:
+    """Inverse of :func:`to_unit` for ``x`` of shape ``(dim, B)`` (not projected)."""
+    lo, hi = dset.box()
+    f, i = {}, 0
+    for k in FLOATS:
+        size = int(np.size(lo[k]))
+        block = x[i : i + size].reshape(np.shape(lo[k]) + (x.shape[-1],))
+        f[k] = jnp.asarray(lo[k][..., None] + (hi[k] - lo[k])[..., None] * block, dtype)
+        i += size
+    return Point(**f, seed=jnp.asarray(seed, jnp.uint32))
+
+
+def take(p: Point, idx) -> Point:
+    return jax.tree.map(lambda a: a[..., idx], p)
+
+
+def concat(points: list[Point]) -> Point:
+    return jax.tree.map(lambda *a: jnp.concatenate(a, axis=-1), *points)
+
+
+def disturbance(dset: DisturbanceSet, p: Point, dtype):
+    """The disturbance of a batch of points: :class:`~jaxsmc.dynamics.disturbances.Sines` plus
+    :class:`Ramps` (the sines alone when J = 0)."""
+    cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    sines = D.Sines(cast(p.amp), cast(p.omega), cast(p.phase))
+    if dset.J == 0:
+        return sines
+    return D.Sum((sines, Ramps(cast(p.step_time), cast(p.step_size), jnp.asarray(dset.tau, dtype))))
+
+
+def apply(dset: DisturbanceSet, cfg: Config, p: Point) -> Config:
+    """The batched config of the points ``p`` on top of the unbatched ``cfg``: the scenario
+    machinery of :func:`jaxsmc.batch.scenarios.apply` (model mismatch, initial offsets, noise),
+    with the set's disturbance replacing the preset's."""
+    std = jnp.stack([p.noise[0], p.noise[1]] * 3 + [p.noise[2], p.noise[3]] * 3, axis=0)
+    sc = S.Scenarios(
+        index=jnp.zeros(p.seed.shape, jnp.int32),
+        seed=p.seed,
+        sines={"amp": p.amp, "freq": p.omega, "phase": p.phase},
+        model={"mass": p.mass, "inertia": p.inertia, "drag": p.drag},
+        initial={"offset": p.offset},
+        noise=None if not any(dset.noise) else {"std": std},
+    )
+    out = S.apply(cfg, sc)
+    return dataclasses.replace(out, disturbance=disturbance(dset, p, cfg.x0.dtype))
+
+
+@functools.lru_cache(maxsize=64)
+def applier(dset: DisturbanceSet):
+    """``(cfg, points) -> batched config``: :func:`apply` for this set, one object per set (it
+    is a static argument of compiled functions)."""
+    return functools.partial(apply, dset)
+
+
+# ---- the set as TOML -----------------------------------------------------------------------------
+
+_SECTIONS = {
+    "disturbance": ("K", "J", "D", "D_rate", "omega", "step_time", "rise"),
+    "model": ("mass", "inertia", "drag"),
+    "initial": OFFSET_GROUPS,
+    "noise": OFFSET_GROUPS,
+}
+
+
+def _range(name, v, lo=-math.inf, hi=math.inf):
+    if (
+        not isinstance(v, (list, tuple))
+        or len(v) != 2
+        or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)
+    ):
+        raise ConfigError(f"{name}: expected a range [min, max], got {v!r}")
+    a, b = float(v[0]), float(v[1])
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ConfigError(f"{name}: must be finite, got {[a, b]}")
+    if a > b:
+        raise ConfigError(f"{name}: min {a:g} > max {b:g}")
+    if a < lo or b > hi:
+        raise ConfigError(f"{name}: range [{a:g}, {b:g}] outside the allowed [{lo:g}, {hi:g}]")
+    return (a, b)
+
+
+def _per_channel(name, v, lo_open=False):
+    vals = [v] * 6 if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+    if not isinstance(vals, (list, tuple)) or len(vals) != 6:
+        raise ConfigError(f"{name}: expected a number or 6 numbers (x, y, z, phi, theta, psi), got {v!r}")
+    out = []
+    for i, a in enumerate(vals):
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
+            raise ConfigError(f"{name}[{i}]: expected a finite number, got {a!r}")
+        if a < 0 or (lo_open and a == 0):
+            raise ConfigError(f"{name}[{i}]: must be {'> 0' if lo_open else '>= 0'}, got {a:g}")
+        out.append(float(a))
+    return tuple(out)
+
+
+def _int(name, v, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ConfigError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+def from_dict(raw: dict) -> DisturbanceSet:
+    """A validated set from its TOML tables (any key may be left out: the defaults of
+    :class:`DisturbanceSet`); errors name the field and the allowed range."""
+    if not isinstance(raw, dict):
+        raise ConfigError("disturbance set: expected tables [disturbance], [model], [initial], [noise]")
+    base = DisturbanceSet()
+    kw = {}
+    for sec, table in raw.items():
+        if sec not in _SECTIONS:
+            raise ConfigError(f"disturbance set: unknown section [{sec}]; known: {', '.join(_SECTIONS)}")
+        if not isinstance(table, dict):
+            raise ConfigError(f"disturbance set: [{sec}] must be a table")
+        for k in table:
+            if k not in _SECTIONS[sec]:
+                raise ConfigError(f"unknown key {sec}.{k!r}; known keys: {', '.join(_SECTIONS[sec])}")
+    d = raw.get("disturbance", {})
+    if "K" in d:
+        kw["K"] = _int("disturbance.K", d["K"], 0, 16)
+    if "J" in d:
+        kw["J"] = _int("disturbance.J", d["J"], 0, 16)
+    if "D" in d:
+        kw["D"] = _per_channel("disturbance.D", d["D"])
+    if "D_rate" in d:
+        kw["D_rate"] = _per_channel("disturbance.D_rate", d["D_rate"], lo_open=True)
+    if "omega" in d:
+        kw["omega"] = _range("disturbance.omega", d["omega"], 0.0, 1e4)
+    if "step_time" in d:
+        kw["step_time"] = _range("disturbance.step_time", d["step_time"], 0.0, 1e6)
+    if "rise" in d:
+        r = d["rise"]
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0:
+            raise ConfigError(f"disturbance.rise: expected a number >= 0 (0: D/D_rate), got {r!r}")
+        kw["rise"] = float(r)
+    m = raw.get("model", {})
+    for k in ("mass", "inertia"):
+        if k in m:
+            kw[k] = _range(f"model.{k}", m[k], -0.9, 10.0)
+    if "drag" in m:
+        kw["drag"] = _range("model.drag", m["drag"], -1.0, 10.0)
+    ini = raw.get("initial", {})
+    for k in OFFSET_GROUPS:
+        if k in ini:
+            kw[k] = _range(f"initial.{k}", ini[k], *((-1.5, 1.5) if k == "angle" else (-1e3, 1e3)))
+    nz = raw.get("noise", {})
+    noise = list(base.noise)
+    for i, k in enumerate(OFFSET_GROUPS):
+        if k in nz:
+            v = nz[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ConfigError(f"noise.{k}: expected a standard deviation >= 0, got {v!r}")
+            noise[i] = float(v)
+    kw["noise"] = tuple(noise)
+    out = dataclasses.replace(base, **kw)
+    if out.K == 0 and out.J == 0:
+        raise ConfigError("disturbance: K and J are both 0 (no disturbance to search)")
+    return out
+
+
+def load_set(path: str | None) -> DisturbanceSet:
+    """The set of a TOML file (None: the defaults)."""
+    return DisturbanceSet() if path is None else from_dict(read_toml(path, "disturbance set file"))
+
+
+def with_flags(dset: DisturbanceSet, **flags) -> DisturbanceSet:
+    """``dset`` with command-line bounds on top (``D``, ``D_rate``: a number for every channel;
+    ``omega``: a range; None leaves a bound as it is), validated like the file."""
+    raw = dset.to_toml()
+    for k, v in flags.items():
+        if v is not None:
+            raw["disturbance"][k] = v if not isinstance(v, tuple) else list(v)
+    if dset.rise == 0:
+        raw["disturbance"]["rise"] = 0.0
+    return from_dict(raw)
