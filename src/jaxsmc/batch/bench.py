@@ -78,10 +78,11 @@ def run(
                         fn = E.make_evaluator(cfg, sc, devs, tile=t_dev)
                     else:
                         fn = E.make_value_and_grad(cfg, sc, devs, _paper_cost, checkpoint=seg, tile=t_dev)
+                    args = fn.place(cfg, sc)  # global arrays when the devices span processes
                     t = time.perf_counter()
-                    compiled = fn.lower(cfg, sc).compile()
+                    compiled = fn.lower(*args).compile()
                     t_compile = time.perf_counter() - t
-                    t_run = _timed(compiled, cfg, sc, repeats=repeats)
+                    t_run = _timed(compiled, *args, repeats=repeats)
                     row = dict(
                         dtype=dtype,
                         batch=Bp,

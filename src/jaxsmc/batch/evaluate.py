@@ -10,14 +10,16 @@ saving each finished chunk so an interrupted run can continue.
 On a CPU host, call :func:`configure_cpu_devices` before JAX starts (the CLI does) so XLA sees one
 CPU device per core: one CPU device computes on one core.
 
-Several hosts: start every process with ``jax.distributed.initialize()`` (``jaxsmc evaluate
---distributed``), so ``jax.devices()`` lists every host's devices; the mesh spans them all and each
-process feeds its addressable shard (see ``docs/sharding.md``).
+Several processes, on one machine or many: after :func:`jaxsmc.distributed.start` (``--distributed``)
+``jax.devices()`` lists every process's devices and the mesh spans them all; every process runs
+the same chunks, feeds the shards on its own devices and gets the gathered metrics
+(:class:`OnMesh`; see ``docs/sharding.md``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -39,9 +41,10 @@ AXIS = "scenarios"
 
 
 def configure_cpu_devices(n: int | None = None) -> int:
-    """Ask XLA for ``n`` CPU devices (default: one per core). Must run before JAX initialises its
-    backends; returns the number requested."""
-    n = n or os.cpu_count() or 1
+    """Ask XLA for ``n`` CPU devices (default: ``JAX_NUM_CPU_DEVICES`` if set, which ``jaxsmc
+    launch`` sets for each process it starts, else one per core). Must run before JAX initialises
+    its backends; returns the number requested."""
+    n = n or int(os.environ.get("JAX_NUM_CPU_DEVICES") or 0) or os.cpu_count() or 1
     jax.config.update("jax_num_cpu_devices", n)
     return n
 
@@ -57,13 +60,56 @@ def enable_compilation_cache(path: str | None = None) -> str:
 
 
 def select_devices(k: int | None):
-    """The first ``k`` devices (all if None); more than exist is an error."""
+    """The first ``k`` devices of every process (all if None); more than a process has is an
+    error. In one process: the first ``k`` devices."""
     devs = jax.devices()
     if k is None:
         return devs
-    if k < 1 or k > len(devs):
-        raise ConfigError(f"--devices {k}: this machine has {len(devs)} {devs[0].platform.upper()} device(s)")
-    return devs[:k]
+    local = jax.local_devices()
+    if k < 1 or k > len(local):
+        raise ConfigError(
+            f"--devices {k}: this machine has {len(local)} {local[0].platform.upper()} device(s)"
+        )
+    by_process = [[d for d in devs if d.process_index == p] for p in range(jax.process_count())]
+    return [d for ds in by_process for d in ds[:k]]
+
+
+class OnMesh:
+    """A compiled function over a mesh that may span several processes (``jax.distributed``).
+
+    There, ``jax.jit`` takes only global arrays: :meth:`place` assembles each argument from this
+    process's copy (every process holds all of it, sampled from the same seed) with its sharding,
+    and the outputs, replicated, come back as numpy. In one process the arguments pass as they
+    are and the outputs stay JAX arrays. ``lower`` lowers the placed arguments (for timing apart
+    from compilation: call the compiled function with :meth:`place`'s arguments)."""
+
+    def __init__(self, jitted: Callable, shardings: tuple, devices):
+        self.jitted, self.shardings = jitted, shardings
+        self.multi = _spans_processes(devices)
+
+    def place(self, *args) -> tuple:
+        if not self.multi:
+            return args
+
+        def put(sharding, a):
+            x = np.asarray(a if isinstance(a, (np.ndarray, jax.Array)) else jnp.asarray(a))
+            return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
+        def put_tree(sharding, tree):  # one sharding for a whole argument, or one per leaf
+            return jax.tree.map(functools.partial(put, sharding), tree)
+
+        return tuple(jax.tree.map(put_tree, s, a) for s, a in zip(self.shardings, args))
+
+    def __call__(self, *args):
+        out = self.jitted(*self.place(*args))
+        return jax.tree.map(np.asarray, out) if self.multi else out
+
+    def lower(self, *args):
+        return self.jitted.lower(*self.place(*args))
+
+
+def _spans_processes(devices) -> bool:
+    return len({d.process_index for d in devices}) > 1
 
 
 def _last_axis_spec(a):
@@ -97,9 +143,10 @@ def _tiled(fn, sc: S.Scenarios, tile: int):
     return jax.tree.map(lambda a: jnp.moveaxis(a, 0, -2).reshape(a.shape[1:-1] + (n,)), out)
 
 
-def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE) -> Callable:
+def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE) -> OnMesh:
     """Compiled ``(cfg, scenarios) -> Metrics`` for batches shaped like ``example`` (its size must
-    be a multiple of ``len(devices)``), sharded over ``devices``, in tiles of ``tile`` per device."""
+    be a multiple of ``len(devices)``), sharded over ``devices``, in tiles of ``tile`` per device.
+    Over several processes the metrics are gathered (replicated) so that every process has them."""
     mesh = Mesh(np.array(devices), (AXIS,))
 
     def local(c, sc):
@@ -113,9 +160,9 @@ def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE)
         local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)), out_specs=out_specs
     )
     shard = NamedSharding(mesh, P())
-    return jax.jit(
-        fn, in_shardings=(shard, jax.tree.map(lambda a: NamedSharding(mesh, _last_axis_spec(a)), example))
-    )
+    in_shardings = (shard, jax.tree.map(lambda a: NamedSharding(mesh, _last_axis_spec(a)), example))
+    out_shardings = shard if _spans_processes(devices) else None
+    return OnMesh(jax.jit(fn, in_shardings=in_shardings, out_shardings=out_shardings), in_shardings, devices)
 
 
 def bytes_per_scenario(cfg: Config, example: S.Scenarios) -> int:
@@ -217,7 +264,7 @@ def make_value_and_grad(
     has_aux: bool = False,
     n_args: int = 0,
     wrt: tuple[str, ...] = ("gains", "wn"),
-) -> Callable:
+) -> OnMesh:
     """Compiled ``(cfg, scenarios, *args) -> (value, {field: d value / d cfg.field})`` where
     value is the mean over the batch of ``cost(metrics, *args)`` (per scenario, shape ``(B,)``),
     sharded like :func:`make_evaluator`: each device sums its scenarios, one ``psum`` adds the
@@ -270,11 +317,9 @@ def make_value_and_grad(
         return jax.value_and_grad(fn, has_aux=has_aux)(d, c, sc, *args)
 
     shard = NamedSharding(mesh, P())
-    return jax.jit(
-        value_and_grad,
-        in_shardings=(
-            shard,
-            jax.tree.map(lambda a: NamedSharding(mesh, _last_axis_spec(a)), example),
-            *([shard] * n_args),
-        ),
+    in_shardings = (
+        shard,
+        jax.tree.map(lambda a: NamedSharding(mesh, _last_axis_spec(a)), example),
+        *([shard] * n_args),
     )
+    return OnMesh(jax.jit(value_and_grad, in_shardings=in_shardings), in_shardings, devices)

@@ -305,3 +305,22 @@ def cmd_tune(args):
         raise SystemExit(130) from None
     print(res["markdown"])
     _say(res["paths"], t0)
+
+
+def cmd_launch(args):
+    from ..distributed.launch import launch
+    from .parser import build_parser
+
+    child = args.child[1:] if args.child[:1] == ["--"] else args.child
+    if args.processes < 1:
+        raise ConfigError(f"-n must be at least 1, got {args.processes}")
+    if args.cpu_devices < 1:
+        raise ConfigError(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    if not child:
+        raise ConfigError("no command to launch: jaxsmc launch -n N -- COMMAND ...")
+    parsed = build_parser().parse_args(child)  # bad arguments of the command: exit 2 here
+    if not hasattr(parsed, "distributed") or parsed.command == "launch":
+        raise ConfigError(f"{parsed.command!r} does not run on several processes")
+    code = launch(child, args.processes, cpu_devices=args.cpu_devices, port=args.port)
+    if code:
+        raise SystemExit(code)

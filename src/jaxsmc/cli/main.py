@@ -10,9 +10,11 @@ written.
 
 from __future__ import annotations
 
+import os
 import sys
 
 from .. import registry
+from ..distributed import DistributedError, describe_failure, leave, resolve, start
 from ..sim.config import ConfigError
 from .commands import tune_config
 from .parser import build_parser
@@ -38,6 +40,24 @@ def load_plugins(argv: list[str]) -> None:
         registry.load_plugin_file(f)
 
 
+def _cluster(args):
+    """The :class:`~jaxsmc.distributed.Cluster` of ``--distributed`` and its options (None without
+    it; its options without it are an error)."""
+    opts = {
+        "coordinator": getattr(args, "coordinator", None),
+        "num_processes": getattr(args, "num_processes", None),
+        "process_id": getattr(args, "process_id", None),
+    }
+    timeout = getattr(args, "dist_timeout", None)
+    if not getattr(args, "distributed", False):
+        if any(v is not None for v in (*opts.values(), timeout)):
+            raise ConfigError(
+                "--coordinator, --num-processes, --process-id and --dist-timeout need --distributed"
+            )
+        return None
+    return resolve(**opts, **({} if timeout is None else {"timeout": timeout}))
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -51,6 +71,7 @@ def main(argv=None) -> int:
     if getattr(args, "preset", "") is None:
         args.preset = "paper"
     prog = f"jaxsmc {args.command}"
+    cluster = None
     try:
         import jax
 
@@ -61,18 +82,34 @@ def main(argv=None) -> int:
         except RuntimeError:
             pass
         enable_compilation_cache()
-        if getattr(args, "distributed", False):
-            jax.distributed.initialize()
+        cluster = _cluster(args)
+        if cluster is not None:
+            start(cluster)
+            if jax.process_index() != 0:  # process 0 prints the results; errors still go to stderr
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115
         if getattr(args, "x64", False):
             jax.config.update("jax_enable_x64", True)
         args.func(args)
     except ConfigError as err:
-        sys.stderr.write(f"{prog}: error: {err}\n")
-        return 2
+        return _fail(cluster, f"{prog}: error: {err}", 2)
+    except DistributedError as err:
+        return _fail(cluster, f"{prog}: error: {err}", 1)
     except KeyboardInterrupt:
-        sys.stderr.write(f"{prog}: interrupted\n")
-        return 130
+        return _fail(cluster, f"{prog}: interrupted", 130)
+    except Exception as err:
+        if cluster is None or not isinstance(err, jax.errors.JaxRuntimeError):
+            raise
+        leave(f"{prog}: error: {describe_failure(err)}", 1)
     return 0
+
+
+def _fail(cluster, message: str, code: int) -> int:
+    """Report a failed command: one line on stderr and ``code``; in a distributed run the process
+    leaves at once (:func:`jaxsmc.distributed.leave`)."""
+    if cluster is not None:
+        leave(message, code)
+    sys.stderr.write(message + "\n")
+    return code
 
 
 if __name__ == "__main__":

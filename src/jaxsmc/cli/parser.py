@@ -63,6 +63,49 @@ def _common(full_config: bool = True) -> argparse.ArgumentParser:
     return p
 
 
+def distributed_options() -> argparse.ArgumentParser:
+    """The options of a command that runs on several processes (``jax.distributed``): a parent
+    parser for ``evaluate``, ``tune``, ``bench`` and any other command that evaluates on a mesh
+    (``parents=[distributed_options()]``; the command then reads ``args.distributed``)."""
+    p = argparse.ArgumentParser(add_help=False)
+    g = p.add_argument_group("several processes (docs/sharding.md; jaxsmc launch starts them on one machine)")
+    g.add_argument(
+        "--distributed",
+        action="store_true",
+        help="run as one of several processes forming one mesh; process 0 writes the outputs",
+    )
+    g.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        default=None,
+        help="process 0's address and a free port (default: JAX_COORDINATOR_ADDRESS; "
+        "under SLURM or Open MPI, derived by JAX)",
+    )
+    g.add_argument(
+        "--num-processes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes in the run (default: JAX_NUM_PROCESSES, SLURM_NTASKS or OMPI_COMM_WORLD_SIZE)",
+    )
+    g.add_argument(
+        "--process-id",
+        type=int,
+        default=None,
+        metavar="I",
+        help="this process, 0..N-1 (default: JAX_PROCESS_ID, SLURM_PROCID or OMPI_COMM_WORLD_RANK)",
+    )
+    g.add_argument(
+        "--dist-timeout",
+        type=int,
+        default=None,
+        metavar="S",
+        help="seconds to wait for every process to connect; a process silent this long counts as "
+        "dead (default 300)",
+    )
+    return p
+
+
 def _int_list(text):
     try:
         vals = [int(v) for v in text.split(",")]
@@ -91,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jaxsmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     common = _common()
+    dist = distributed_options()
 
     p = sub.add_parser(
         "simulate",
@@ -118,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "evaluate",
-        parents=[common],
+        parents=[common, dist],
         formatter_class=_Fmt,
         help="batch evaluation over thousands of disturbance scenarios",
         description="Evaluate the controller on N scenarios of a split, sharded over "
@@ -157,15 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--replays", type=int, default=3, metavar="K", help="re-simulate and draw the K worst scenarios"
     )
-    p.add_argument(
-        "--distributed", action="store_true", help="call jax.distributed.initialize() first (multi-host runs)"
-    )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=C.cmd_evaluate)
 
     p = sub.add_parser(
         "tune",
-        parents=[_common(full_config=False)],
+        parents=[_common(full_config=False), dist],
         formatter_class=_Fmt,
         help="tune the gains by gradient descent through the closed loop (main job)",
         description="Tune sliding-mode gains on training scenarios, validate with the "
@@ -189,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "bench",
-        parents=[common],
+        parents=[common, dist],
         formatter_class=_Fmt,
         help="throughput of the paper closed loop, forward and gradient",
         description="Time the full paper closed loop on batches of paper-family "
@@ -302,4 +343,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", type=int, default=None, metavar="I", help="scenario index (with DIR)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (default DIR/replay_I)")
     p.set_defaults(func=C.cmd_replay)
+
+    p = sub.add_parser(
+        "launch",
+        formatter_class=_Fmt,
+        help="start N processes of a command on this machine, as one distributed run",
+        description="Start N processes of `jaxsmc COMMAND ... --distributed` on this machine "
+        "(a free local port as the coordinator, JAX_NUM_CPU_DEVICES=K each), prefix their "
+        "output with [i], and stop them all when one fails; exits with the failing "
+        "process's code. Example: jaxsmc launch -n 2 -- evaluate --scenarios 4096 --out out/e",
+    )
+    p.add_argument("-n", "--processes", type=int, required=True, metavar="N", help="processes to start")
+    p.add_argument("--cpu-devices", type=int, default=1, metavar="K", help="XLA CPU devices of each process")
+    p.add_argument("--port", type=int, default=None, help="coordinator port (default: a free one)")
+    p.add_argument("child", nargs=argparse.REMAINDER, metavar="-- COMMAND ...", help="the command to run")
+    p.set_defaults(func=C.cmd_launch)
     return parser

@@ -13,6 +13,7 @@ import numpy as np
 from ..batch import evaluate as E
 from ..batch import scenarios as S
 from ..batch import summary as SM
+from ..distributed import is_writer, share
 from ..io import atomic_write, write_json, write_npz
 from ..sim.config import ConfigError, build
 from ..sim.metrics import Metrics
@@ -61,7 +62,9 @@ def run_evaluate(
     replays of the ``replays`` worst scenarios. An ``out`` holding chunks of the same evaluation
     is continued; one of another evaluation is an error. ``log`` gets the progress lines,
     ``progress`` each :class:`jaxsmc.batch.evaluate.Progress`. Returns ``summary``, ``resumed``
-    (chunks found) and ``paths``; an interrupt raises :class:`EvaluationInterrupted`."""
+    (chunks found) and ``paths``; an interrupt raises :class:`EvaluationInterrupted`. In a run of
+    several processes (:mod:`jaxsmc.distributed`) every process computes its share of every chunk
+    and gets the same summary; process 0 alone reads and writes ``out``."""
     spec = S.load_spec(family)
     if scenarios < 1:
         raise ConfigError(f"--scenarios must be positive, got {scenarios}")
@@ -87,10 +90,12 @@ def run_evaluate(
         "dtype": dtype,
     }
     chunk_dir = out / "chunks"
-    done = _resume(out, manifest, chunk_dir, log)
+    # process 0 owns the directory; the other processes of a distributed run get its chunks
+    done = share(lambda: _resume(out, manifest, chunk_dir, log))
 
     def save(i, met):
-        write_npz(chunk_dir / f"chunk_{i:05d}.npz", **met._asdict())
+        if is_writer():
+            write_npz(chunk_dir / f"chunk_{i:05d}.npz", **met._asdict())
 
     log(
         f"evaluating {scenarios} '{family}' scenarios of split '{split}' (seed {seed}) on "
@@ -113,6 +118,8 @@ def run_evaluate(
         raise EvaluationInterrupted(chunk_dir, len(list(chunk_dir.glob("chunk_*.npz")))) from None
     cols = {**S.table(scen), **SM.columns(met)}
     summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
+    if not is_writer():
+        return {"summary": summ, "resumed": len(done), "paths": []}
     paths = [
         write_npz(out / "results.npz", **cols),
         atomic_write(out / "results.csv", SM.to_csv(cols)),

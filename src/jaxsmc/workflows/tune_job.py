@@ -5,12 +5,15 @@ tuned and baseline gains on held-out scenarios, and write the gains files, the f
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from ..batch.evaluate import select_devices
+from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json
 from ..sim.config import apply_gains_file, validate
 from ..tuner.baselines import es_baseline
@@ -47,33 +50,42 @@ def run_tune(
     ``log`` gets the run's lines (start, resume, rollbacks), ``progress`` each history row and the
     step count (:func:`jaxsmc.tuner.loop.train`), ``status`` the baseline's start. Returns
     ``heldout`` (the table), ``markdown`` (it as text), ``step`` (of the best gains) and
-    ``paths``; a run that cannot go on raises :class:`jaxsmc.tuner.config.TuningError`."""
+    ``paths``; a run that cannot go on raises :class:`jaxsmc.tuner.config.TuningError`.
+
+    In a run of several processes (:mod:`jaxsmc.distributed`) every process computes its share of
+    every gradient and evaluation; process 0 writes ``out``, the others keep their checkpoints in
+    a temporary directory (given process 0's checkpoint on ``resume``) and write nothing."""
     devs = select_devices(devices)
     out = Path(out)
-    atomic_write(out / "config.toml", toml_dumps(tc))
-    run = Run(tc, devs, log=log)
-    steps = tc["optim"]["steps"]
-    log(
-        f"tuning {', '.join(p.name for p in run.params)} of {run.controller} on "
-        f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devs)} device(s)"
-    )
-    res = train(run, out, resume=resume, progress=progress)
-    # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
-    start = (
-        ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
-        if not tc["base"]["gains"]
-        else "start gains"
-    )
-    candidates = {start: run.u0, "tuned (gradient)": res["u"]}
-    budget = steps * run.pad(tc["scenarios"]["batch"])
-    es = None
-    if tc["baseline"]["method"] == "es":
-        if status is not None:
-            status(f"gradient-free baseline: antithetic ES with the same {budget} rollouts")
-        es = es_baseline(run, budget)
-        candidates["ES baseline"] = es["u"]
-    table = heldout(run, candidates)
-    T = tc["eval"]["T"]
+    if is_writer():
+        atomic_write(out / "config.toml", toml_dumps(tc))
+    with _work_dir(out, resume) as work:
+        run = Run(tc, devs, log=log)
+        steps = tc["optim"]["steps"]
+        log(
+            f"tuning {', '.join(p.name for p in run.params)} of {run.controller} on "
+            f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devs)} device(s)"
+        )
+        res = train(run, work, resume=resume, progress=progress)
+        # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
+        start = (
+            ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
+            if not tc["base"]["gains"]
+            else "start gains"
+        )
+        candidates = {start: run.u0, "tuned (gradient)": res["u"]}
+        budget = steps * run.pad(tc["scenarios"]["batch"])
+        es = None
+        if tc["baseline"]["method"] == "es":
+            if status is not None:
+                status(f"gradient-free baseline: antithetic ES with the same {budget} rollouts")
+            es = es_baseline(run, budget)
+            candidates["ES baseline"] = es["u"]
+        table = heldout(run, candidates)
+        md = heldout_markdown(table, tc["scenarios"]["test"], tc["eval"]["T"], tc["cost"]["tracking"])
+        report = report_markdown(run, res, es, md, start)  # evaluates: on every process
+    if not is_writer():
+        return {"heldout": table, "markdown": md, "step": res["step"], "paths": []}
     paths = [
         atomic_write(out / "gains.toml", gains_toml(run, res["u"], f"best on validation, step {res['step']}"))
     ]
@@ -81,9 +93,28 @@ def run_tune(
         paths.append(atomic_write(out / "gains_es.toml", gains_toml(run, es["u"], "ES baseline")))
     paths.append(write_json(out / "heldout.json", table))
     paths += _figures(run, res, out, start)
-    md = heldout_markdown(table, tc["scenarios"]["test"], T, tc["cost"]["tracking"])
-    paths.append(atomic_write(out / "report.md", report_markdown(run, res, es, md, start)))
+    paths.append(atomic_write(out / "report.md", report))
     return {"heldout": table, "markdown": md, "step": res["step"], "paths": paths}
+
+
+def _checkpoint_bytes(out: Path, resume: bool) -> bytes | None:
+    ck = out / "checkpoint.npz"
+    return ck.read_bytes() if resume and ck.exists() else None
+
+
+@contextlib.contextmanager
+def _work_dir(out: Path, resume: bool):
+    """Where the tuning loop keeps its checkpoint and history: ``out`` on process 0; on the other
+    processes of a distributed run a temporary directory, removed after, that starts with process
+    0's checkpoint when resuming (so every process resumes at the same step)."""
+    ck = share(lambda: _checkpoint_bytes(out, resume))
+    if is_writer():
+        yield out
+        return
+    with tempfile.TemporaryDirectory(prefix="jaxsmc-tune-") as tmp:
+        if ck is not None:
+            (Path(tmp) / "checkpoint.npz").write_bytes(ck)
+        yield Path(tmp)
 
 
 def _figures(run: Run, res: dict, out: Path, start: str) -> list[Path]:
