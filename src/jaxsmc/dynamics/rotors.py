@@ -34,6 +34,7 @@ Shapes: per-rotor arrays are ``(4, *batch)``, wrenches ``(4, *batch)``, batch ax
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -110,6 +111,17 @@ def allocate(U, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
     return jnp.stack([sum(rows[j][i] * w[j] for j in range(4)) for i in range(4)])
 
 
+def _max4(T):
+    """Largest of the four rotors, ``(*batch)``. Pairwise maxima, not ``jnp.max``: the derivative of a
+    reduction divides by the count of entries equal to the result, which a fused backward pass that
+    recomputes the entries in float32 can find to be zero (NaN gradients, seen in tuning)."""
+    return functools.reduce(jnp.maximum, jnp.unstack(T))
+
+
+def _min4(T):
+    return functools.reduce(jnp.minimum, jnp.unstack(T))
+
+
 def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT) -> jax.Array:
     r"""Rotor thrusts within :math:`[T_{min}, T_{max}]` for the wrench ``U`` (4, *batch), N.
 
@@ -138,7 +150,7 @@ def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops 
         return clip(allocate(U, layout, p, spin))
     if scheme == "crazyflie":
         T = allocate(U, layout, p, spin)
-        excess = jnp.maximum(jnp.max(T, axis=0) - hi, 0.0)
+        excess = jnp.maximum(_max4(T) - hi, 0.0)
         return clip(T - excess)
     if scheme != "sequential":
         raise ValueError(f"unknown desaturation {scheme!r}; known: {', '.join(DESATURATIONS)}")
@@ -146,17 +158,18 @@ def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops 
     zero = jnp.zeros_like(U1)
     T_rp = allocate(jnp.stack([U1, U2, U3, zero]), layout, p, spin)
     mean = U1 / 4.0
-    spread = jnp.max(T_rp, axis=0) - jnp.min(T_rp, axis=0)
+    spread = _max4(T_rp) - _min4(T_rp)
     room = hi - lo
     over = spread > room
     T_rp = jnp.where(over, mean + (T_rp - mean) * (room / jnp.where(over, spread, 1.0)), T_rp)
-    shift = jnp.clip(0.0, lo - jnp.min(T_rp, axis=0), hi - jnp.max(T_rp, axis=0))
+    shift = jnp.clip(0.0, lo - _min4(T_rp), hi - _max4(T_rp))
     T = T_rp + shift
     yaw = allocate(jnp.stack([zero, zero, zero, U4]), layout, p, spin)
-    big = jnp.asarray(jnp.inf, U.dtype)
+    # per rotor, the largest share of the yaw part it takes in range (1: all; no infinities,
+    # whose products with zero cotangents XLA's fused backward pass turns into NaN)
     safe = jnp.where(yaw == 0, 1.0, yaw)
-    reach = jnp.where(yaw > 0, (hi - T) / safe, jnp.where(yaw < 0, (lo - T) / safe, big))
-    alpha = jnp.clip(jnp.min(reach, axis=0), 0.0, 1.0)
+    reach = jnp.where(yaw > 0, (hi - T) / safe, jnp.where(yaw < 0, (lo - T) / safe, 1.0))
+    alpha = jnp.clip(_min4(reach), 0.0, 1.0)
     return clip(T + alpha * yaw)
 
 
