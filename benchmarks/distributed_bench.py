@@ -40,8 +40,9 @@ def bench(side: str, args) -> dict:
     if p.returncode:
         raise SystemExit(f"distributed_bench: the {side} side failed ({p.returncode}):\n{p.stderr[-3000:]}")
     # the launcher prefixes process i's lines with [i]; process 0 prints the rows
-    out = "\n".join(ln.removeprefix("[0] ") for ln in p.stdout.splitlines() if not ln.startswith("[1"))
-    rows = json.loads(out[out.index("[") :])
+    lines = [ln.removeprefix("[0] ") for ln in p.stdout.splitlines() if not ln.startswith("[1")]
+    start, end = lines.index("["), len(lines) - lines[::-1].index("]")  # bench --json: an indented list
+    rows = json.loads("\n".join(lines[start:end]))
     if {r["devices"] for r in rows} != {args.devices}:
         raise SystemExit(f"distributed_bench: the {side} side ran on {rows[0]['devices']} device(s)")
     return {(r["dtype"], r["batch"], r["mode"]): r["run_s"] for r in rows}

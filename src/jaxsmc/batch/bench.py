@@ -82,6 +82,8 @@ def run(
                     t = time.perf_counter()
                     compiled = fn.lower(*args).compile()
                     t_compile = time.perf_counter() - t
+                    if fn.multi:  # processes compile apart; one untimed run makes them meet
+                        jax.block_until_ready(compiled(*args))
                     t_run = _timed(compiled, *args, repeats=repeats)
                     row = dict(
                         dtype=dtype,

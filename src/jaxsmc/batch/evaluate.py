@@ -92,6 +92,8 @@ class OnMesh:
             return args
 
         def put(sharding, a):
+            if isinstance(a, jax.Array) and not a.is_fully_addressable:
+                return a  # a global array already (placed before)
             x = np.asarray(a if isinstance(a, (np.ndarray, jax.Array)) else jnp.asarray(a))
             return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
 
