@@ -52,6 +52,7 @@ def _synthetic():
         converged=converged,
         diverged=np.array([False, True, False, False]),
         t_div=np.array([np.inf, 0.5, np.inf, np.inf]),
+        sat_share=np.array([[0.0, 0.5, 0.25, 0.0]]),
     )
 
 

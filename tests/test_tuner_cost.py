@@ -33,6 +33,7 @@ def _metrics(B=3, diverged=None, seed=0):
         diverged=div,
         t_div=jnp.full(B, jnp.inf),
         zeta1_end=pos(6, B),
+        sat_share=jnp.zeros((1, B)),
     )
 
 

@@ -32,6 +32,7 @@ def columns(m: Metrics) -> dict[str, np.ndarray]:
     for name in PER_INPUT:
         for j, ch in enumerate(INPUT_CHANNELS):
             cols[f"{name}.{ch}"] = np.asarray(getattr(m, name))[j]
+    cols["sat_share"] = np.asarray(m.sat_share)[0]
     cols["rmse.position"] = np.sqrt(np.sum(np.asarray(m.rmse)[:3] ** 2, axis=0))
     cols["rmse.attitude"] = np.sqrt(np.sum(np.asarray(m.rmse)[3:] ** 2, axis=0))
     return cols
@@ -112,6 +113,7 @@ KEY_METRICS = (
     "tv_rate.U2",
     "tv_rate.U3",
     "effort.U1",
+    "sat_share",
 )
 
 

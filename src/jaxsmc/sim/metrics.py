@@ -28,6 +28,8 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
   sample. The adaptation (eq. 13) raises it while :math:`|S| > \mu`; when sampling keeps
   :math:`|S|` above :math:`\mu`, it grows for ever and the chattering with it, a drift that
   short rollouts show here long before their chattering index does.
+* ``sat_share`` ``(1, *batch)``: share of the valid samples at which the actuator could not give
+  the command (its ``saturated`` flag; 0 for an actuator without limits).
 * ``diverged``: a state or input became non-finite or some :math:`|x_i|` exceeded the divergence
   bound; ``t_div`` the time of the first such sample (``inf`` if none).
 """
@@ -70,6 +72,7 @@ class Accumulator(NamedTuple):
     hp_energy: jax.Array
     mean: jax.Array  # Welford mean and M2 of U (4,)
     m2: jax.Array
+    n_sat: jax.Array  # valid samples at which the actuator saturated
 
 
 class Metrics(NamedTuple):
@@ -88,6 +91,7 @@ class Metrics(NamedTuple):
     diverged: jax.Array
     t_div: jax.Array
     zeta1_end: jax.Array
+    sat_share: jax.Array
 
 
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
@@ -117,11 +121,13 @@ def init(U0, dtype) -> Accumulator:
         hp_energy=z4,
         mean=z4,
         m2=z4,
+        n_sat=jnp.zeros(batch, dtype),
     )
 
 
-def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumulator:
-    """Fold sample k (time t, errors e (6,), inputs U (4,)) in; a non-``valid`` sample changes nothing."""
+def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt, saturated=None) -> Accumulator:
+    """Fold sample k (time t, errors e (6,), inputs U (4,), the actuator's ``saturated`` flag or None)
+    in; a non-``valid`` sample changes nothing."""
     ae = jnp.abs(e)
     K = 2.0 / (2.0 * jnp.pi * mp.cutoff_hz * dt)
     a, b = K / (1.0 + K), (1.0 - K) / (1.0 + K)
@@ -150,6 +156,7 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt) -> Accumul
         hp_energy=acc.hp_energy + hp2 * hp2,
         mean=mean,
         m2=acc.m2 + delta * (U - mean),
+        n_sat=acc.n_sat if saturated is None else acc.n_sat + saturated.astype(acc.n_sat.dtype),
     )
     return jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, acc)
 
@@ -178,4 +185,5 @@ def finalize(acc: Accumulator, diverged, t_div, dt, zeta1) -> Metrics:
         diverged=diverged,
         t_div=t_div,
         zeta1_end=zeta1,
+        sat_share=(acc.n_sat / n)[None],
     )

@@ -246,7 +246,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         if cfg.sim.tilt_bound:  # a tumble ends the rollout too
             ok = ok & _upright(cfg, x)
         valid = ~c.diverged & ok
-        acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt)
+        acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt, act_info.get("saturated"))
         hold = lambda new, old: keep(valid, new, old)  # noqa: E731
         last = hold((U, _logged(cfg, sig), act_info), c.last) if store else c.last
         log = (t, c.x, *last, c.ctrl, valid) if store else None
