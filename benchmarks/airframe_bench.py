@@ -45,9 +45,8 @@ def main():
     for p in presets:
         f, g = med[(p, "forward")], med[(p, "grad")]
         print(f"| {p} | {f:.4g} | {g:.4g} | {f / g:.2f} |")
-    print(
-        f"forward ratio {args.preset} / paper: {med[(args.preset, 'forward')] / med[('paper', 'forward')]:.2f}"
-    )
+    ratio = med[(args.preset, "forward")] / med[("paper", "forward")]
+    print(f"forward ratio {args.preset} / paper: {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -34,8 +34,8 @@ def test_substeps_hold_the_command_over_the_controller_period():
         xk = jnp.asarray(x[k])
         for j in range(4):
             tj = t[k] + j * 0.0005
-            F = lambda s, xx: Q.dynamics(xx, jnp.asarray(U[k]), cfg.disturbance(s), cfg.plant)  # noqa: E731
-            xk = rk4(F, tj, xk, 0.0005)
+            Uk = jnp.asarray(U[k])
+            xk = rk4(lambda s, xx, Uk=Uk: Q.dynamics(xx, Uk, cfg.disturbance(s), cfg.plant), tj, xk, 0.0005)
         np.testing.assert_allclose(np.asarray(xk), x[k + 1], rtol=1e-12, atol=1e-12)
 
 
@@ -56,7 +56,7 @@ def test_a_delayed_controller_sees_the_state_of_k_samples_ago():
     ctrl, params = cfg.controller, cfg.controller.params(cfg)
     x = np.asarray(tr.x)
     for k in (1, 2, 3, 10, 150):
-        cs = jax.tree.map(lambda a: a[k], tr.ctrl)
+        cs = jax.tree.map(lambda a, k=k: a[k], tr.ctrl)
         seen = jnp.asarray(x[max(k - 3, 0)])
         u, _, _ = ctrl.step(cs, seen, jnp.asarray(tr.t[k]), cfg.reference, params, cfg.sim.dt, cfg.ops)
         np.testing.assert_allclose(np.asarray(u), np.asarray(tr.U[k]), rtol=1e-12, atol=1e-12)
