@@ -253,7 +253,7 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
         "history.csv",
         "checkpoint.npz",
         "gains.toml",
-        "gains_es.toml",
+        "gains_baseline.toml",
         "heldout.json",
         "report.md",
         "fig_loss.png",
@@ -261,7 +261,7 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
     ):
         assert (out / f).exists(), f
     table = json.loads((out / "heldout.json").read_text())
-    assert set(table) == {"paper", "tuned (gradient)", "ES baseline"}
+    assert set(table) == {"paper", "tuned (gradient)", "CMA-ES baseline"}
     for k in ("tracking", "tracking_ise", "tracking_itae"):
         assert table["paper"][k]["mean"] == pytest.approx(1.0, rel=1e-5), k
     kind = tiny()["cost"]["tracking"]
@@ -320,7 +320,7 @@ def test_the_tuning_namespace_keeps_the_single_module_names():
         "Run",
         "make_optimizer",
         "train",
-        "es_baseline",
+        "run_baseline",
         "heldout",
         "heldout_markdown",
         "gains_toml",

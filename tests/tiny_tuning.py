@@ -10,7 +10,7 @@ def tiny(**over) -> dict:
     tc["scenarios"].update(batch=4, val=4, test=4)
     tc["eval"]["T"] = 0.5
     tc["cost"]["chatter_from"] = 0.05  # below the tiny horizons (the estimate stays exercised)
-    tc["baseline"]["pairs"] = 1
+    tc["baseline"].update(popsize=4, batch=2)
     for sec, d in over.items():
         tc[sec].update(d)
     return validate(tc)

@@ -21,7 +21,7 @@ def quick(tc: dict) -> dict:
     tc["scenarios"].update(batch=4, val=8, test=16)
     tc["eval"] = {"T": 2.0}
     tc["cost"]["chatter_from"] = min(tc["cost"].get("chatter_from", 0.0), 0.25)
-    tc["baseline"]["pairs"] = 1
+    tc["baseline"].update(popsize=4, batch=2)
     return tc
 
 

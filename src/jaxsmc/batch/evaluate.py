@@ -266,6 +266,7 @@ def make_value_and_grad(
     has_aux: bool = False,
     n_args: int = 0,
     wrt: tuple[str, ...] = ("gains", "wn"),
+    apply: Callable | None = None,
 ) -> OnMesh:
     """Compiled ``(cfg, scenarios, *args) -> (value, {field: d value / d cfg.field})`` where
     value is the mean over the batch of ``cost(metrics, *args)`` (per scenario, shape ``(B,)``),
@@ -279,6 +280,10 @@ def make_value_and_grad(
     ``n_args`` extra arguments (e.g. cost weights) are traced and replicated, not differentiated:
     a new value does not recompile.
 
+    ``apply(cfg, scenarios)`` builds the batched config (default
+    :func:`jaxsmc.batch.scenarios.apply`; another scenario pytree, such as the points of
+    :mod:`jaxsmc.robust.sets`, brings its own and needs an ``n`` property).
+
     With ``has_aux``, ``cost`` returns ``(total (B,), {name: (B,)})`` and the function returns
     ``((value, {name: batch mean}), gradient)``.
     """
@@ -289,7 +294,7 @@ def make_value_and_grad(
         raise ValueError(f"wrt: not config fields: {', '.join(bad)}")
 
     def per_tile(c, s, args):
-        out = cost(rollout(S.apply(c, s), store=False, checkpoint=checkpoint).metrics, *args)
+        out = cost(rollout((apply or S.apply)(c, s), store=False, checkpoint=checkpoint).metrics, *args)
         total, terms = out if has_aux else (out, {})
         return jnp.sum(total), {k: jnp.sum(v) for k, v in terms.items()}
 

@@ -133,12 +133,13 @@ class AttackInterrupted(KeyboardInterrupt):
 
 @dataclasses.dataclass
 class Context:
-    """One attack's compiled pieces: the config (its gains), the set, the cost, its scale, the
-    devices and the batch size ``starts`` (a multiple of the device count)."""
+    """One attack's compiled pieces: the config (its gains), the set, the cost (a name of
+    :mod:`jaxsmc.robust.costs` or a function ``(metrics, scale) -> (B,)``), its scale, the devices
+    and the batch size ``starts`` (a multiple of the device count)."""
 
     cfg: Config
     dset: Z.DisturbanceSet
-    cost: str
+    cost: str | Callable
     scale: dict
     devices: list
     starts: int
@@ -150,6 +151,9 @@ class Context:
                 f"--starts {self.starts}: must be a positive multiple of the {len(self.devices)} device(s)"
             )
         self._fns = {}
+
+    def cost_fn(self) -> Callable:
+        return C.get(self.cost) if isinstance(self.cost, str) else self.cost
 
     def example(self, n: int) -> Z.Point:
         return Z.sample(self.dset, jax.random.key(0), n, self.cfg.x0.dtype)
@@ -163,7 +167,7 @@ class Context:
         key = ("fwd", p.n)
         if key not in self._fns:
             self._fns[key] = make_cost_fn(
-                self.cfg, self.dset, C.get(self.cost), self.example(p.n), self.devices, self.tile
+                self.cfg, self.dset, self.cost_fn(), self.example(p.n), self.devices, self.tile
             )
         return np.asarray(self._fns[key](self.cfg, _host(p), self._scale()))
 
@@ -173,7 +177,7 @@ class Context:
         cfg = dataclasses.replace(self.cfg, ops=surrogates.make("ste"))
         if key not in self._fns:
             self._fns[key] = make_cost_and_grad(
-                cfg, self.dset, C.get(self.cost), self.example(p.n), self.devices, self.tile
+                cfg, self.dset, self.cost_fn(), self.example(p.n), self.devices, self.tile
             )
         return self._fns[key](cfg, _host(p), self._scale())
 

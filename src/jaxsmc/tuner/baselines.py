@@ -1,73 +1,215 @@
-"""The gradient-free baseline of a tuning run: antithetic evolution strategies (:func:`es_baseline`)
-on the same unconstrained parameters and the same number of scenario-rollouts."""
+r"""Gradient-free baselines of a tuning run, from the ecosystem, on the same bounded
+reparameterisation (:mod:`jaxsmc.tuner.reparam`) and the same cost (exact controller):
+
+* ``cmaes``: CMA-ES (the ``cma`` package, Hansen's reference implementation) on the flattened
+  unconstrained parameters :math:`u`, started at the starting gains' :math:`u_0` with step size
+  :math:`\sigma_0` (``baseline.sigma0``, in units of :math:`u`: at the centre of a log-bounded
+  gain's range, :math:`\Delta u = 1` is a factor :math:`(hi/lo)^{1/4}`) and population
+  :math:`\lambda` (``baseline.popsize``, 0: CMA's default :math:`4 + \lfloor 3\ln n\rfloor`); the
+  candidates of a generation are scored on the same minibatch (common random numbers);
+* ``tpe``: Bayesian optimisation with optuna's tree-structured Parzen estimator (the optional extra
+  ``jaxsmc[bayes]``), each gain suggested inside its bounds (log-uniform for a positive gain,
+  uniform for an exponent: the reparameterisation's own scales), one minibatch per trial.
+
+Both score candidates on ``baseline.batch`` training scenarios at the final training horizon, stop
+at ``budget`` scenario-rollouts (the gradient run's count) or after ``seconds`` of wall clock,
+validate their incumbent (CMA's mean, TPE's best trial) on the ``val`` split every quarter of the
+budget and return the best on validation, with a history of (rollouts, seconds, validation cost).
+"""
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
-import optax
 
+from .._schema import ConfigError
 from ..batch import evaluate as E
 from . import reparam as R
 from .cost import better, make_cost
 from .run import Run
 
-
-def es_baseline(run: Run, budget: int, progress: Callable | None = None) -> dict:
-    """Antithetic evolution strategies on the same unconstrained parameters with the exact
-    controller, spending ``budget`` scenario-rollouts (the gradient run's count): each iteration
-    evaluates ``2 * pairs`` perturbations on one training minibatch. Best on validation is kept."""
-    tc = run.tc
-    b = tc["baseline"]
-    sc_cfg = tc["scenarios"]
-    batch = run.pad(sc_cfg["batch"])
-    per_iter = 2 * b["pairs"] * batch
-    iters = max(1, budget // per_iter)
-    flat0, unravel = jax.flatten_util.ravel_pytree(run.u0)
-    x = np.asarray(flat0, np.float64)
-    opt = optax.adam(b["lr"])
-    state = opt.init(jnp.asarray(x))
-    rng = np.random.default_rng(tc["scenarios"]["seed"] + 12345)
-    T = run.horizon(tc["optim"]["steps"] - 1)
-    n_val, T_eval = sc_cfg["val"], tc["eval"]["T"]
-    best = {"iter": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval), "x": x.copy()}
-    for it in range(iters):
-        start = it * batch
-        eps = rng.standard_normal((b["pairs"], x.size))
-        f = []
-        for sgn in (1.0, -1.0):
-            for e in eps:
-                uu = unravel(jnp.asarray(x + sgn * b["sigma"] * e, flat0.dtype))
-                f.append(_train_cost(run, uu, T, start, batch))
-        f = np.asarray(f)
-        fp, fm = f[: b["pairs"]], f[b["pairs"] :]
-        g = ((fp - fm)[:, None] * eps).sum(0) / (2 * b["sigma"] * b["pairs"])
-        upd, state = opt.update(jnp.asarray(g), state)
-        x = x + np.asarray(upd)
-        if (it + 1) % max(1, iters // 4) == 0 or it + 1 == iters:
-            v = run.cost_of(unravel(jnp.asarray(x, flat0.dtype)), "val", n_val, T_eval)
-            if better(v, best["val"], tc["cost"]["chatter_cap"]):
-                best = {"iter": it + 1, "val": v, "x": x.copy()}
-        if progress is not None:
-            progress(it + 1, iters)
-    return {
-        "u": unravel(jnp.asarray(best["x"], flat0.dtype)),
-        "iters": iters,
-        "rollouts": iters * per_iter,
-        "val": best["val"],
-    }
+METHODS = ("cmaes", "tpe")
+LABELS = {"cmaes": "CMA-ES baseline", "tpe": "TPE baseline"}
 
 
-def _train_cost(run: Run, u, T, start, batch):
-    key = ("es", T, batch)
+def _train_cost(run: Run, u, T, start, batch) -> float:
+    """Mean exact-controller training cost of ``u`` on ``batch`` scenarios from ``start``."""
+    key = ("baseline", T, batch)
     sc = run.scenarios("train", batch, start=start)
     cfg = run.cfg(T, train=True)
     if key not in run._evals:
         run._evals[key] = E.make_evaluator(cfg, sc, run.devices)
     m = run._evals[key](R.apply(cfg, run.params, u), sc)
-    total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True), train=True)(m)
+    total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True), train=True)(
+        jax.tree.map(jnp.asarray, m)
+    )
     return float(jnp.mean(total))
+
+
+class _Tracker:
+    """Best-on-validation bookkeeping shared by the baselines."""
+
+    def __init__(self, run: Run, budget: int, seconds: float | None):
+        self.run, self.budget, self.seconds = run, budget, seconds
+        tc = run.tc
+        self.n_val, self.T_eval = tc["scenarios"]["val"], tc["eval"]["T"]
+        self.cap = tc["cost"]["chatter_cap"]
+        self.t0 = time.perf_counter()
+        self.rollouts = 0
+        v = run.cost_of(run.u0, "val", self.n_val, self.T_eval)
+        self.best = {"rollouts": 0, "val": v, "u": run.u0}
+        self.history = [{"rollouts": 0, "seconds": 0.0, "val_total": v["total"]}]
+        self.next_check = budget // 4
+        self.next_time = None if seconds is None else seconds / 4
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def spent(self, next_cost: int = 0) -> bool:
+        """The budget is spent, or would be by ``next_cost`` more rollouts, or the time is up."""
+        over_time = self.seconds is not None and self.elapsed() >= self.seconds
+        return self.rollouts + next_cost > self.budget or over_time
+
+    def maybe_validate(self, u_of: Callable, force: bool = False):
+        due = self.rollouts >= self.next_check or (
+            self.next_time is not None and self.elapsed() >= self.next_time
+        )
+        if not (force or due):
+            return
+        self.next_check = self.rollouts + max(1, self.budget // 4)
+        if self.seconds is not None:
+            self.next_time = self.elapsed() + self.seconds / 4
+        u = u_of()
+        v = self.run.cost_of(u, "val", self.n_val, self.T_eval)
+        if better(v, self.best["val"], self.cap):
+            self.best = {"rollouts": self.rollouts, "val": v, "u": u}
+        self.history.append(
+            {"rollouts": self.rollouts, "seconds": time.perf_counter() - self.t0, "val_total": v["total"]}
+        )
+
+
+def cmaes_baseline(
+    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+) -> dict:
+    """CMA-ES (module docstring) for ``budget`` rollouts or ``seconds``; returns ``u`` (best on
+    validation), ``label``, ``iters`` (generations), ``rollouts``, ``val`` and ``history``."""
+    import cma
+
+    b = run.tc["baseline"]
+    batch = run.pad(b["batch"] or run.tc["scenarios"]["batch"])
+    flat0, unravel = jax.flatten_util.ravel_pytree(run.u0)
+    x0 = np.asarray(flat0, np.float64)
+    lam = b["popsize"] or 4 + int(3 * math.log(x0.size))
+    es = cma.CMAEvolutionStrategy(
+        x0, b["sigma0"], {"popsize": lam, "seed": run.tc["scenarios"]["seed"] + 1, "verbose": -9}
+    )
+    T = run.horizon(run.tc["optim"]["steps"] - 1)
+    to_u = lambda x: unravel(jnp.asarray(x, flat0.dtype))  # noqa: E731
+    _check_budget(budget, lam * batch, f"one generation ({lam} candidates x {batch} scenarios)")
+    track = _Tracker(run, budget, seconds)
+    gen = 0
+    while not track.spent(lam * batch):
+        X = es.ask()
+        start = gen * batch
+        f = [_train_cost(run, to_u(x), T, start, batch) for x in X]
+        f = [v if math.isfinite(v) else 1e30 for v in f]
+        es.tell(X, f)
+        gen += 1
+        track.rollouts += lam * batch
+        track.maybe_validate(lambda: to_u(es.mean))
+        if progress is not None:
+            progress(track.rollouts, budget)
+    track.maybe_validate(lambda: to_u(es.mean), force=track.history[-1]["rollouts"] != track.rollouts)
+    return _result(track, "cmaes", gen, {"popsize": lam, "sigma0": b["sigma0"], "batch": batch})
+
+
+def tpe_baseline(
+    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+) -> dict:
+    """optuna's TPE (module docstring) for ``budget`` rollouts or ``seconds``."""
+    try:
+        import optuna
+    except ImportError:
+        raise ConfigError(
+            "baseline.method = 'tpe' needs optuna: pip install 'jaxsmc[bayes]' (or pip install optuna)"
+        ) from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    b = run.tc["baseline"]
+    batch = run.pad(b["batch"] or run.tc["scenarios"]["batch"])
+    T = run.horizon(run.tc["optim"]["steps"] - 1)
+    start_vals = {k: np.asarray(v) for k, v in R.values(run.u0, run.params).items()}
+    sampler = optuna.samplers.TPESampler(seed=run.tc["scenarios"]["seed"] + 1)
+    study = optuna.create_study(direction="minimize", sampler=sampler)
+    study.enqueue_trial(
+        {f"{p.name}[{i}]": float(v) for p in run.params for i, v in enumerate(np.ravel(start_vals[p.name]))}
+    )
+    dtype = run.u0[run.params[0].name].dtype
+
+    def u_of(params: dict) -> dict:
+        out = {}
+        for p in run.params:
+            shape = np.shape(start_vals[p.name])
+            v = np.asarray([params[f"{p.name}[{i}]"] for i in range(int(np.prod(shape) or 1))]).reshape(shape)
+            v = np.clip(v, p.lo + 1e-9 * (p.hi - p.lo), p.hi - 1e-9 * (p.hi - p.lo))
+            out[p.name] = jnp.asarray(R.to_u(v, p), dtype)
+        return out
+
+    _check_budget(budget, batch, f"one trial ({batch} scenarios)")
+    track = _Tracker(run, budget, seconds)
+    trial_no = 0
+    while not track.spent(batch):
+        trial = study.ask()
+        params = {}
+        for p in run.params:
+            for i in range(int(np.size(start_vals[p.name]))):
+                params[f"{p.name}[{i}]"] = trial.suggest_float(
+                    f"{p.name}[{i}]", p.lo, p.hi, log=p.kind == "log"
+                )
+        v = _train_cost(run, u_of(params), T, trial_no * batch, batch)
+        study.tell(trial, v if math.isfinite(v) else 1e30)
+        trial_no += 1
+        track.rollouts += batch
+        track.maybe_validate(lambda: u_of(study.best_params))
+        if progress is not None:
+            progress(track.rollouts, budget)
+    track.maybe_validate(
+        lambda: u_of(study.best_params), force=track.history[-1]["rollouts"] != track.rollouts
+    )
+    return _result(track, "tpe", trial_no, {"batch": batch})
+
+
+def _check_budget(budget: int, need: int, what: str):
+    if budget < need:
+        raise ConfigError(f"baseline budget of {budget} rollouts is smaller than {what}")
+
+
+def _result(track: _Tracker, method: str, iters: int, setup: dict) -> dict:
+    return {
+        "u": track.best["u"],
+        "label": LABELS[method],
+        "method": method,
+        "iters": iters,
+        "rollouts": track.rollouts,
+        "seconds": time.perf_counter() - track.t0,
+        "val": track.best["val"],
+        "history": track.history,
+        "setup": setup,
+    }
+
+
+def run_baseline(
+    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+) -> dict:
+    """The baseline that ``baseline.method`` names (:data:`METHODS`), with ``budget`` rollouts
+    (and at most ``seconds`` of wall clock, if given)."""
+    method = run.tc["baseline"]["method"]
+    if method not in METHODS:
+        raise ConfigError(f"baseline.method: expected one of {', '.join(METHODS)}, got {method!r}")
+    fn = cmaes_baseline if method == "cmaes" else tpe_baseline
+    return fn(run, budget, seconds, progress)

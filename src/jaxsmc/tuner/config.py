@@ -7,8 +7,13 @@ The sections: ``[base]`` the simulator config tuned (preset, surface or ``""`` f
 own controller, ``set`` overrides, start gains file), ``[tune]`` the tuned gains and their
 bounds, ``[scenarios]`` the scenario family and split sizes, ``[cost]`` the weights and caps of
 :mod:`jaxsmc.tuner.cost`, ``[optim]`` the optimiser and loop of :mod:`jaxsmc.tuner.loop`,
-``[eval]`` the evaluation horizon and ``[baseline]`` the gradient-free baseline of
-:mod:`jaxsmc.tuner.baselines`. A run that cannot go on raises :class:`TuningError`.
+``[eval]`` the evaluation horizon, ``[baseline]`` the gradient-free baseline of
+:mod:`jaxsmc.tuner.baselines` and ``[robust]`` the robust cost (``mode``: ``"none"``, ``"cvar"``
+the CVaR at level ``alpha`` of each minibatch's scenario costs, or ``"minmax"`` the mean cost of a
+pool of ``pool`` scenarios of the disturbance set ``set`` (a TOML file of :mod:`jaxsmc.robust.sets`,
+``""``: its defaults) that an ``attack_steps``-step attack refreshes every ``every`` steps, with
+``weight`` and the minibatch's with ``1 - weight``; :mod:`jaxsmc.tuner.robust`). A run that
+cannot go on raises :class:`TuningError`.
 """
 
 from __future__ import annotations
@@ -56,7 +61,16 @@ SCHEMA = {
         "surrogate": "ste",
     },
     "eval": {"T": 20.0},
-    "baseline": {"method": "es", "pairs": 4, "sigma": 0.15, "lr": 0.08},
+    "baseline": {"method": "cmaes", "sigma0": 0.5, "popsize": 0, "batch": 0},
+    "robust": {
+        "mode": "none",
+        "alpha": 0.75,
+        "every": 10,
+        "pool": 32,
+        "attack_steps": 3,
+        "weight": 0.5,
+        "set": "",
+    },
 }
 
 
@@ -147,11 +161,31 @@ def validate(raw: dict) -> dict:
             )
     _num("eval.T", out["eval"]["T"], 0.0, lo_open=True)
     b = out["baseline"]
-    if b["method"] not in ("es", "none"):
-        raise ConfigError(f"baseline.method: expected 'es' or 'none', got {b['method']!r}")
-    _num("baseline.pairs", b["pairs"], 1, integer=True)
-    _num("baseline.sigma", b["sigma"], 0.0, lo_open=True)
-    _num("baseline.lr", b["lr"], 0.0, lo_open=True)
+    if b["method"] not in ("cmaes", "tpe", "none"):
+        raise ConfigError(f"baseline.method: expected 'cmaes', 'tpe' or 'none', got {b['method']!r}")
+    _num("baseline.sigma0", b["sigma0"], 0.0, lo_open=True)
+    _num("baseline.popsize", b["popsize"], 0, integer=True)
+    if b["popsize"] == 1:
+        raise ConfigError("baseline.popsize: 0 (CMA's default) or at least 2, got 1")
+    _num("baseline.batch", b["batch"], 0, integer=True)
+    r = out["robust"]
+    if r["mode"] not in ("none", "cvar", "minmax"):
+        raise ConfigError(f"robust.mode: expected 'none', 'cvar' or 'minmax', got {r['mode']!r}")
+    _num("robust.alpha", r["alpha"], 0.0, 1.0)
+    if r["alpha"] >= 1.0:
+        raise ConfigError(
+            f"robust.alpha: must be below 1 (the share of scenarios below the tail), got {r['alpha']:g}"
+        )
+    _num("robust.every", r["every"], 1, integer=True)
+    _num("robust.pool", r["pool"], 1, integer=True)
+    _num("robust.attack_steps", r["attack_steps"], 1, integer=True)
+    _num("robust.weight", r["weight"], 0.0, 1.0)
+    if not isinstance(r["set"], str):
+        raise ConfigError(f'robust.set: expected a file name or "", got {r["set"]!r}')
+    if r["mode"] == "minmax":
+        from ..robust.sets import load_set
+
+        load_set(r["set"] or None)
     S.load_spec(sc["family"])
     return out
 

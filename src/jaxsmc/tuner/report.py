@@ -95,7 +95,8 @@ def gains_toml(run: Run, u: dict, note: str) -> str:
 
 def report_markdown(run: Run, result: dict, es: dict | None, heldout_md: str, start: str) -> str:
     """``report.md`` of a run: what was tuned and how, the best step (``result``, what
-    :func:`jaxsmc.tuner.loop.train` returned), the ES baseline's budget (``es``, or None), the
+    :func:`jaxsmc.tuner.loop.train` returned), the gradient-free baseline's set-up (``es``, what
+    :func:`jaxsmc.tuner.baselines.run_baseline` returned, or None), the
     held-out table (``heldout_md``) and the figures; ``start`` names the starting gains."""
     tc = run.tc
     steps, batch = tc["optim"]["steps"], run.pad(tc["scenarios"]["batch"])
@@ -108,7 +109,9 @@ def report_markdown(run: Run, result: dict, es: dict | None, heldout_md: str, st
         f"{batch} scenarios ({steps * batch} rollouts), surrogate "
         f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode. Best on validation at "
         f"step {result['step']} (val cost {result['val']['total']:.3f}; {start} = {val_start:.3f}).",
-        "" if es is None else f"ES baseline: {es['iters']} iterations, {es['rollouts']} rollouts.",
+        ""
+        if es is None
+        else f"{es['label']}: {es['iters']} iterations, {es['rollouts']} rollouts, set-up {es['setup']}.",
         "",
         heldout_md,
         "![loss](fig_loss.png)",

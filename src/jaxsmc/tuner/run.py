@@ -109,16 +109,22 @@ class Run:
         b = self.pad(sc["batch"])
         return self.scenarios("train", b, start=(step // sc["reuse"]) * b)
 
-    def value_and_grad(self, u, step, w_chatter=None):
+    def value_and_grad(self, u, step, w_chatter=None, plain: bool = False):
         """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``;
-        ``w_chatter``: the chattering weight (default ``cost.w_chatter``), traced."""
+        ``w_chatter``: the chattering weight (default ``cost.w_chatter``), traced. With
+        ``robust.mode`` other than ``"none"`` (and not ``plain``) the robust loss of
+        :mod:`jaxsmc.tuner.robust`."""
         w_c = jnp.asarray(
             self.tc["cost"]["w_chatter"] if w_chatter is None else w_chatter, jax.tree.leaves(u)[0].dtype
         )
+        mode = self.tc["robust"]["mode"]
+        if mode != "none" and not plain:
+            from . import robust
+
+            return robust.value_and_grad(self, u, step, w_c)
         T = self.horizon(step)
         sc = self.train_batch(step)
-        norm = self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T, train=True)
-        cost = make_cost(self.tc, norm, train=True)
+        cost = self.train_cost(T)
         base = self.surrogate_cfg(T)
         if self.tc["optim"]["gradient"] == "forward":
             return self._forward_mode(u, base, sc, cost, T, w_c)
@@ -126,9 +132,21 @@ class Run:
             self._grads[T] = E.make_value_and_grad(
                 base, sc, self.devices, cost, has_aux=True, n_args=1, wrt=R.FIELDS
             )
+        return self.grad_in_u(base, u, self._grads[T], sc, w_c)
+
+    def train_cost(self, T):
+        """The per-scenario training cost at horizon ``T`` (normalised on the training split)."""
+        return make_cost(
+            self.tc, self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T, train=True), train=True
+        )
+
+    def grad_in_u(self, base, u, fn, sc, *args):
+        """``(loss, terms, d loss / d u)`` of a compiled :func:`jaxsmc.batch.evaluate.make_value_and_grad`
+        ``fn`` at ``u`` on ``sc``: its gradient in the config pulled back through the
+        reparameterisation."""
         cfg = R.apply(base, self.params, u)
         _, pull = jax.vjp(lambda uu: {f: getattr(R.apply(base, self.params, uu), f) for f in R.FIELDS}, u)
-        (loss, terms), g_cfg = self._grads[T](cfg, sc, w_c)
+        (loss, terms), g_cfg = fn(cfg, sc, *args)
         (g_u,) = pull(g_cfg)
         return loss, terms, g_u
 

@@ -2,12 +2,12 @@
 namespace: the names of :mod:`jaxsmc.tuner.config` (the tuning config), :mod:`~jaxsmc.tuner.cost`
 (the cost, its normalisers and the chattering multiplier), :mod:`~jaxsmc.tuner.run` (:class:`Run`,
 a run's context and training gradient), :mod:`~jaxsmc.tuner.loop` (the optimiser, :class:`TrainState`,
-:func:`train_step` and :func:`train`), :mod:`~jaxsmc.tuner.baselines` (the ES baseline) and
+:func:`train_step` and :func:`train`), :mod:`~jaxsmc.tuner.baselines` (the CMA-ES and TPE baselines) and
 :mod:`~jaxsmc.tuner.report` (the held-out comparison, gains file and report).
 """
 
 from . import reparam as R  # noqa: F401  (``tuning.R``, as the single module offered it)
-from .baselines import es_baseline
+from .baselines import cmaes_baseline, run_baseline, tpe_baseline
 from .config import SCHEMA, TuningError, base_raw, default_config, validate
 from .cost import better, chatter_estimate, dual_step, make_cost, normalizers, soft_cap
 from .loop import (
@@ -36,9 +36,9 @@ __all__ = [
     "base_raw",
     "better",
     "chatter_estimate",
+    "cmaes_baseline",
     "default_config",
     "dual_step",
-    "es_baseline",
     "gain_values",
     "gains_toml",
     "heldout",
@@ -49,7 +49,9 @@ __all__ = [
     "normalizers",
     "report_markdown",
     "reset_moments",
+    "run_baseline",
     "soft_cap",
+    "tpe_baseline",
     "train",
     "train_step",
     "validate",

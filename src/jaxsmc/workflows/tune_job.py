@@ -16,7 +16,7 @@ from ..batch.evaluate import select_devices
 from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json
 from ..sim.config import apply_gains_file, validate
-from ..tuner.baselines import es_baseline
+from ..tuner.baselines import run_baseline
 from ..tuner.config import base_raw
 from ..tuner.loop import gain_values, train
 from ..tuner.report import gains_toml, heldout, heldout_markdown, report_markdown
@@ -44,7 +44,7 @@ def run_tune(
     first ``devices`` devices (all if None), in the run directory ``out``; ``resume`` continues
     from its checkpoint. Writes ``config.toml``, ``history.csv``, ``checkpoint.npz``,
     ``gains_history.npz``, ``gains.toml`` (best on validation, usable as ``--gains``),
-    ``gains_es.toml`` (with the ES baseline), ``heldout.json``, ``report.md``, the loss and gains
+    ``gains_baseline.toml`` (the baseline's), ``heldout.json``, ``report.md``, the loss and gains
     figures and ``before_after/`` (the paper experiment with the starting and the tuned gains).
 
     ``log`` gets the run's lines (start, resume, rollbacks), ``progress`` each history row and the
@@ -76,11 +76,11 @@ def run_tune(
         candidates = {start: run.u0, "tuned (gradient)": res["u"]}
         budget = steps * run.pad(tc["scenarios"]["batch"])
         es = None
-        if tc["baseline"]["method"] == "es":
+        if tc["baseline"]["method"] != "none":
             if status is not None:
-                status(f"gradient-free baseline: antithetic ES with the same {budget} rollouts")
-            es = es_baseline(run, budget)
-            candidates["ES baseline"] = es["u"]
+                status(f"gradient-free baseline: {tc['baseline']['method']} with the same {budget} rollouts")
+            es = run_baseline(run, budget)
+            candidates[es["label"]] = es["u"]
         table = heldout(run, candidates)
         md = heldout_markdown(table, tc["scenarios"]["test"], tc["eval"]["T"], tc["cost"]["tracking"])
         report = report_markdown(run, res, es, md, start)  # evaluates: on every process
@@ -90,7 +90,7 @@ def run_tune(
         atomic_write(out / "gains.toml", gains_toml(run, res["u"], f"best on validation, step {res['step']}"))
     ]
     if es is not None:
-        paths.append(atomic_write(out / "gains_es.toml", gains_toml(run, es["u"], "ES baseline")))
+        paths.append(atomic_write(out / "gains_baseline.toml", gains_toml(run, es["u"], es["label"])))
     paths.append(write_json(out / "heldout.json", table))
     paths += _figures(run, res, out, start)
     paths.append(atomic_write(out / "report.md", report))

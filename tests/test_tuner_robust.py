@@ -1,0 +1,54 @@
+"""Robust tuning: the CVaR loss's known answer and gradient weights, the config's [robust]
+section, and one step of each robust mode on a tiny config."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from tiny_tuning import tiny
+
+from jaxsmc.sim.config import ConfigError
+from jaxsmc.tuner import robust as RB
+from jaxsmc.tuner.run import Run
+
+
+def test_cvar_at_the_quantile_is_the_mean_of_the_tail_and_weights_only_the_tail():
+    c = jnp.asarray([1.0, 5.0, 2.0, 9.0, 3.0, 7.0, 4.0, 8.0])
+    alpha = 0.75  # the worst two of eight
+    eta = float(np.quantile(np.asarray(c), alpha))
+    f = RB.cvar_cost(lambda m, w: (m, {}), alpha)
+    val = jnp.mean(f(c, None, eta)[0])
+    # between the 6th and 7th order statistics the objective is flat in eta: its value is the tail mean
+    assert float(val) == pytest.approx(np.mean([9.0, 8.0]), rel=1e-12)
+    g = jax.grad(lambda x: jnp.mean(f(x, None, eta)[0]))(c)
+    w = np.asarray(g)
+    assert np.all(w[np.asarray(c) > eta] == pytest.approx(1 / (len(c) * (1 - alpha))))
+    assert np.all(w[np.asarray(c) < eta] == 0.0)
+
+
+@pytest.mark.parametrize(
+    "over, needle",
+    [
+        ({"mode": "worst"}, "robust.mode"),
+        ({"alpha": 1.0}, "robust.alpha: must be below 1"),
+        ({"every": 0}, "robust.every"),
+        ({"weight": 1.5}, "robust.weight"),
+        ({"mode": "minmax", "set": "no_such_set.toml"}, "does not exist"),
+    ],
+)
+def test_bad_robust_section_names_the_field(over, needle):
+    with pytest.raises(ConfigError) as err:
+        tiny(robust=over)
+    assert needle in str(err.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["cvar", "minmax"])
+def test_a_robust_step_gives_a_finite_loss_at_least_the_mean(mode):
+    tc = tiny(robust={"mode": mode, "pool": 2, "every": 2, "attack_steps": 1}, optim={"horizons": [[0, 0.1]]})
+    run = Run(tc, jax.devices()[:2])
+    plain, _, _ = run.value_and_grad(run.u0, 0, plain=True)
+    loss, terms, g = run.value_and_grad(run.u0, 0)
+    assert np.isfinite(float(loss)) and all(np.all(np.isfinite(np.asarray(v))) for v in g.values())
+    if mode == "cvar":  # the CVaR of a batch is at least its mean
+        assert float(loss) >= float(plain) - 1e-6
