@@ -212,3 +212,46 @@ def test_cli_refuses_an_airframe_that_cannot_fly(tmp_path, capsys):
     assert rc == 2
     msg = capsys.readouterr().err.strip()
     assert "\n" not in msg and "actuator.w_max" in msg and "thrust-to-weight" in msg
+
+
+@pytest.mark.parametrize("preset", AIRFRAMES)
+def test_every_scenario_family_runs_on_every_airframe(preset):
+    """One spec with every family on: scenarios scaled by the airframe's [scale] (rest offsets within
+    length x the range, at rest and level), and finite metrics for every scenario that did not
+    diverge (a divergence is flagged, not a NaN)."""
+    from jaxsmc.batch import scenarios as S
+
+    spec = S.validate_spec({fam: {} for fam in S.FAMILIES})
+    cfg = jaxsmc.build(jaxsmc.load(preset, overrides=["sim.T=0.4"]))
+    sc = S.sample(S.split_key(0, "test"), spec, 8)
+    c = S.apply(cfg, sc)
+    length = float(cfg.scale.length)
+    r0 = np.asarray(jaxsmc.control.references.at(cfg.reference, jnp.zeros(()))[0])
+    rest = np.asarray(c.x0)
+    offsets = rest[[0, 2, 4]] - r0[:3, None]
+    assert np.abs(offsets).max() <= length * (1.0 + 0.5) + 1e-6  # rest up to 1, initial up to 0.5, times length
+    m = jaxsmc.simulate(c, store=False).metrics
+    ok = ~np.asarray(m.diverged)
+    assert ok.any()
+    for name in ("itae", "tv_rate", "sat_share"):
+        assert np.isfinite(np.asarray(getattr(m, name))[..., ok]).all(), name
+
+
+def test_conditioning_keeps_the_surfaces_and_adaptive_gains_from_winding_up():
+    """The paper gains on paper-rotors saturate the tilt limit and the rotors for most of the first
+    2 s. Without anti-windup the sliding variables reach tens to hundreds and zeta1 climbs; with the
+    surface's integral conditioned they stay an order of magnitude smaller and zeta1 stays lower on
+    every channel."""
+    out = {}
+    for aw in ("off", "conditioned"):
+        raw = jaxsmc.load(
+            "paper-rotors",
+            overrides=["sim.T=2", f"controller.anti_windup={aw}"],
+            gains_file="tuning/gains/paper.toml",
+        )
+        tr = jaxsmc.simulate(jaxsmc.build(raw, np.float64)).traj
+        out[aw] = (np.abs(np.asarray(tr.S)).max(0), np.asarray(tr.zeta1)[-1])
+    S_off, z_off = out["off"]
+    S_con, z_con = out["conditioned"]
+    assert np.all(S_con < 0.2 * S_off)
+    assert np.all(z_con < z_off)
