@@ -350,6 +350,100 @@ assert rc == 0
 print(tomllib.load(open("tune_04/gains.toml", "rb"))["gains"])''',
         ),
     ],
+    "05_robustness": [
+        (
+            "md",
+            """# 05 — Robustness: the worst case inside the bounds, and robust tuning
+
+Sliding-mode control is chosen for robustness to bounded matched disturbances (the paper's
+Assumption 2). Random scenarios say little about the worst case inside those bounds; the simulator
+is differentiable and batched, so it can search the bounded set by gradient ascent from many
+starts at once. This notebook attacks the paper gains in a set of per-channel sinusoids and ramp
+steps with |d| ≤ D and |ḋ| ≤ D′ (`jaxsmc.robust.sets`), compares the projected gradient attack
+with random search and CMA-ES at the same rollout budget, replays an exported worst case, and
+tunes against the tail of the scenario costs (CVaR).""",
+        ),
+        ("code", SETUP),
+        (
+            "code",
+            """from pathlib import Path
+from jaxsmc.robust import sets as Z
+from jaxsmc.workflows import run_attack, run_replay_scenario
+
+T = 0.5 if SMALL else 5.0
+# start at rest on the helix: the ITAE then measures what the disturbance does, not the paper's
+# initial transient (its x0 has a 1 rad tilt)
+raw = jaxsmc.load("paper", overrides=[f"sim.T={T}", "sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"])
+dset = Z.DisturbanceSet(K=3, J=1, D=(1.0,) * 6, D_rate=(3.0,) * 6, mass=(0.0, 0.0), inertia=(0.0, 0.0),
+                        drag=(0.0, 0.0), position=(0.0, 0.0), velocity=(0.0, 0.0), angle=(0.0, 0.0),
+                        rate=(0.0, 0.0), step_time=(0.1, 0.4) if SMALL else (0.5, 4.5))
+print(dset.dim(), "coordinates per scenario; ramp rise time", round(dset.tau, 3), "s")
+starts, budget = (8, 16) if SMALL else (256, 2048)
+res = run_attack(raw, "out_05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
+                 popsize=4 if SMALL else 0, log=print)
+display(Markdown(res["table"]))""",
+        ),
+        (
+            "code",
+            """for f in ("fig_cost_vs_budget.png", "fig_worst_trajectories.png"):
+    display(Image(filename=f"out_05/attack/{f}", width=640))""",
+        ),
+        (
+            "md",
+            """Every worst scenario is a self-contained TOML file (each channel's sinusoids as amplitude,
+angular frequency and phase, the ramps as time and size, the config and gains): `jaxsmc replay
+FILE.toml` or any other simulator can run it again.""",
+        ),
+        (
+            "code",
+            """f = Path("out_05/attack/worst/gradient_00.toml")
+print("\\n".join(f.read_text().splitlines()[:24]))
+rep = run_replay_scenario(f, figures=False)
+print(f"replayed {rep['cost']} {rep['value']:.8g}, reported {rep['reported']:.8g}")""",
+        ),
+        ("md", "## Robust tuning: CVaR of the scenario costs"),
+        (
+            "code",
+            """import copy
+from jaxsmc.tuner.config import default_config, validate
+from jaxsmc.tuner.loop import train
+from jaxsmc.tuner.run import Run
+from jaxsmc.robust import attack as A
+from jaxsmc.tuner import reparam as R
+from jaxsmc.workflows.attack_job import nominal_scale
+
+base = default_config()
+base["optim"].update(steps=2 if SMALL else 30, val_every=1 if SMALL else 5, horizons=[[0, 0.3 if SMALL else 2.0]], warmup=1)
+base["scenarios"].update(batch=4 if SMALL else 16, val=4 if SMALL else 32, test=4 if SMALL else 64)
+base["eval"] = {"T": 0.5 if SMALL else 5.0}
+base["cost"]["chatter_from"] = 0.05 if SMALL else 1.0
+base["baseline"]["method"] = "none"
+results = {}
+for mode in ("none", "cvar"):
+    tc = copy.deepcopy(base); tc["robust"] = {"mode": mode, "alpha": 0.75}
+    run = Run(validate(tc), jax.devices(), log=lambda s: None)
+    results[mode] = (run, train(run, Path(f"out_05/tune_{mode}"))["u"])""",
+        ),
+        (
+            "code",
+            """run = results["none"][0]
+n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
+cfg_e = run.cfg(Te)
+ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, 8 if SMALL else 128)
+rows = []
+for name, u in {"paper": run.u0, "nominal-tuned": results["none"][1], "CVaR-tuned": results["cvar"][1]}.items():
+    ho = run.cost_of(u, "test", n, Te)
+    ctx.cfg = R.apply(cfg_e, run.params, u)
+    worst, _ = A.gradient_attack(ctx, 2 * ctx.starts, seed=7, keep=1)
+    rows.append(f"| {name} | {ho['tracking']:.3f} | {ho['chatter']:.3f} | {worst.values[0]:.5g} |")
+display(Markdown("| gains | held-out tracking | held-out chattering | fresh-attack worst ITAE |\\n|---|---|---|---|\\n" + "\\n".join(rows)))""",
+        ),
+        (
+            "md",
+            """What the full-size runs measured (`tuning/robust_compare.py`, `tuning/baselines_compare.py`) is
+in `docs/robustness.md`.""",
+        ),
+    ],
 }
 
 

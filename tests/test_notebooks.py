@@ -10,12 +10,13 @@ nbclient = pytest.importorskip("nbclient")
 NOTEBOOKS = sorted((Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
 
 
-def test_there_are_four_notebooks():
+def test_there_are_five_notebooks():
     assert [p.name for p in NOTEBOOKS] == [
         "01_reproduce_paper.ipynb",
         "02_monte_carlo.ipynb",
         "03_tune_gains.ipynb",
         "04_new_controller.ipynb",
+        "05_robustness.ipynb",
     ]
 
 

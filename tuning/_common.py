@@ -25,6 +25,19 @@ def quick(tc: dict) -> dict:
     return tc
 
 
+def start_jax():
+    """JAX with one XLA CPU device per core (set before its backends start); returns ``jax``."""
+    import jax
+
+    from jaxsmc.batch.evaluate import configure_cpu_devices
+
+    try:
+        configure_cpu_devices()
+    except RuntimeError:
+        pass
+    return jax
+
+
 class TuneFailed(RuntimeError):
     """``jaxsmc tune`` stopped; the message is its last line (why)."""
 
