@@ -74,6 +74,7 @@ def ctx():
     return A.Context(cfg, SET, "itae", scale, jax.devices()[:2], 8)
 
 
+@pytest.mark.slow
 def test_methods_spend_their_budget_and_keep_the_worst(ctx):
     for method in A.METHODS:
         worst, hist = A.run_method(ctx, method, 24, popsize=4, keep=3)

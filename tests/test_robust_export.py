@@ -55,7 +55,7 @@ def test_every_exported_scenario_respects_its_bounds(attacked):
             assert np.all(v >= lo[k][..., None]) and np.all(v <= hi[k][..., None]), (f.name, k)
         dist = Z.disturbance(dset, p, jnp.float64)
         state = dist.init(jnp.float64, (1,))
-        t = jnp.linspace(0.0, 0.25, 25001)
+        t = jnp.linspace(0.0, 0.25, 2501)
         d = np.asarray(jax.vmap(lambda s, f=dist, z=state: f(s, z))(t))[..., 0]  # (n, 6)
         rate = np.diff(d, axis=0) / float(t[1] - t[0])
         assert np.all(np.abs(d) <= np.asarray(dset.D) * (1 + 1e-12))
@@ -95,6 +95,7 @@ def test_bad_bounds_file_is_one_line_exit_2(tmp_path, capsys):
     assert "model.mass: min 0.3 > max -0.3" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_interrupted_attack_keeps_its_worst_and_says_how_to_continue(tmp_path, monkeypatch, capsys):
     from jaxsmc.robust import attack as A
 

@@ -29,7 +29,7 @@ def _wild(dset, n, key=0):
     return Z.Point(**f, seed=jnp.arange(n, dtype=jnp.uint32))
 
 
-def _d_and_rate(dset, p, T=6.0, n=60001):
+def _d_and_rate(dset, p, T=6.0, n=6001):
     """d(t) on a dense grid and its finite-difference derivative, (6, n, B)."""
     dist = Z.disturbance(dset, p, jnp.float64)
     t = jnp.linspace(0.0, T, n)

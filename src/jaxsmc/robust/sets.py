@@ -78,10 +78,10 @@ class DisturbanceSet:
     mass: tuple = (-0.15, 0.15)
     inertia: tuple = (-0.15, 0.15)
     drag: tuple = (-0.5, 0.5)
-    position: tuple = (-0.2, 0.2)
-    velocity: tuple = (-0.1, 0.1)
-    angle: tuple = (-0.1, 0.1)
-    rate: tuple = (-0.1, 0.1)
+    position: tuple = (0.0, 0.0)  # the preset's initial state by default: see docs/robustness.md
+    velocity: tuple = (0.0, 0.0)
+    angle: tuple = (0.0, 0.0)
+    rate: tuple = (0.0, 0.0)
     noise: tuple = (0.0, 0.0, 0.0, 0.0)
 
     @property
