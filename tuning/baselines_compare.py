@@ -1,7 +1,7 @@
 """Gradient tuning against the gradient-free baselines (CMA-ES with a sweep of sigma0, optuna's
 TPE) at equal rollouts and at equal wall-clock, over several seeds; writes ``table.md``,
-``results.json`` and ``fig_baselines.png`` (validation cost, exact controller, against rollouts
-and against seconds) into ``--out``.
+``results.json`` and ``fig_baselines.png`` (the best validation cost so far, exact controller,
+against rollouts and against seconds) into ``--out``.
 
     python tuning/baselines_compare.py --out runs/baselines [--seeds 0 1] [--sigmas 0.2 0.5 1.0] [--quick]
 
@@ -164,11 +164,13 @@ def _figure(curves, path):
     for name, h in curves.items():
         if not h:
             continue
+        best = [min(r["val_total"] for r in h[: i + 1]) for i in range(len(h))]  # what it returns
         for ax, key in zip(axes, ("rollouts", "seconds")):
-            ax.plot([r[key] for r in h], [r["val_total"] for r in h], marker=".", lw=0.9, label=name)
+            ax.plot([r[key] for r in h], best, marker=".", lw=0.9, label=name)
     for ax, lab in zip(axes, ("scenario-rollouts", "seconds (shared 2-core host)")):
         ax.set_xlabel(lab)
-        ax.set_ylabel("validation cost (paper = 1 per term)")
+        ax.set_ylabel("best validation cost so far (paper = 1.786)")
+        ax.set_xscale("log")
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=6)
     plots._save(fig, path)
