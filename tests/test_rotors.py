@@ -35,7 +35,7 @@ def test_hover_is_an_exact_equilibrium(preset):
     w = act.init(U, p)
     np.testing.assert_allclose(np.asarray(w), np.sqrt(mg / 4 / float(p.kf)), rtol=1e-14)
     assert np.ptp(np.asarray(w)) == 0.0
-    U_out, w_next, info = act.step(w, U, p, 1e-3)
+    U_out, w_next, info = act.step(w, act.prepare(U, p), p, 1e-3)
     np.testing.assert_allclose(np.asarray(U_out), np.asarray(U), rtol=1e-14, atol=1e-14 * mg)
     np.testing.assert_array_equal(np.asarray(w_next), np.asarray(w))
     assert float(R.Omega_r(info["omega"])) == 0.0 and not bool(info["saturated"])
@@ -110,7 +110,8 @@ def test_omega_r_enters_eq1_as_written():
     cfg = _cfg("paper-rotors")
     p = cfg.actuator_params
     w = jnp.asarray([700.0, 650.0, 720.0, 600.0])
-    U, _, info = Rotors(lag=True).step(w, jnp.asarray([25.0, 0.0, 0.0, 0.0]), p, 1e-3)
+    act = Rotors(lag=True)
+    U, _, info = act.step(w, act.prepare(jnp.asarray([25.0, 0.0, 0.0, 0.0]), p), p, 1e-3)
     Om = 700.0 - 650.0 + 720.0 - 600.0
     assert float(R.Omega_r(info["omega"])) == pytest.approx(Om)
     plant = cfg.actuator.feed(cfg.plant, info)
@@ -200,7 +201,7 @@ def test_no_lag_needs_no_time_constant_and_follows_the_command_at_once():
     p = cfg.actuator_params
     U = jnp.asarray([30.0, 0.2, -0.1, 0.01])
     w_old = jnp.full((4,), 500.0)
-    U_out, w, info = cfg.actuator.step(w_old, U, p, 1e-3)
+    U_out, w, info = cfg.actuator.step(w_old, cfg.actuator.prepare(U, p), p, 1e-3)
     np.testing.assert_allclose(np.asarray(U_out), np.asarray(U), rtol=1e-12)
     np.testing.assert_array_equal(np.asarray(w), np.asarray(info["omega_cmd"]))
 
@@ -229,7 +230,8 @@ def test_every_scenario_family_runs_on_every_airframe(preset):
     r0 = np.asarray(jaxsmc.control.references.at(cfg.reference, jnp.zeros(()))[0])
     rest = np.asarray(c.x0)
     offsets = rest[[0, 2, 4]] - r0[:3, None]
-    assert np.abs(offsets).max() <= length * (1.0 + 0.5) + 1e-6  # rest up to 1, initial up to 0.5, times length
+    # rest offsets up to 1, initial offsets up to 0.5, both times length
+    assert np.abs(offsets).max() <= length * (1.0 + 0.5) + 1e-6
     m = jaxsmc.simulate(c, store=False).metrics
     ok = ~np.asarray(m.diverged)
     assert ok.any()

@@ -4,13 +4,17 @@ An actuator is a static object (a frozen dataclass) with
 
 * ``name``;
 * ``init(u, params) -> state``: its memory at :math:`t = 0` given the first command;
-* ``step(state, u, params, h, ops) -> (u_plant, state, info)``: the plant input held over the next
-  plant step ``h``, the next memory, and a dict of named arrays logged with the trajectory (rotor
-  speeds and the like; empty for the ideal actuator); ``ops`` chooses exact limits or limits with
-  surrogate derivatives (:meth:`jaxsmc.control.surrogates.Ops.clip`).
+* ``step(state, cmd, params, h, ops) -> (u_plant, state, info)``: the plant input held over the
+  next plant step ``h``, the next memory, and a dict of named arrays logged with the trajectory
+  (rotor speeds and the like; empty for the ideal actuator); ``ops`` chooses exact limits or
+  limits with surrogate derivatives (:meth:`jaxsmc.control.surrogates.Ops.clip`). ``cmd`` is the
+  controller's command, or what ``prepare`` made of it.
 
 Optionally:
 
+* ``prepare(u, params, ops) -> cmd``: what the actuator makes of a command, once per controller
+  sample (the command is held over the plant's sub-steps; the rotors: allocation, desaturation
+  and speed commands);
 * ``feed(plant_params, info) -> plant_params``: plant parameters the actuator sets over the step
   (the rotors set :math:`\Omega_r` of eq. 1);
 * ``realize(u, params, ops) -> u``: the input the actuator settles to for a held command, with its
@@ -93,7 +97,8 @@ class Rotors:
         asked for, thrust-to-weight above 1."""
         if section["w_max"] <= section["w_min"]:
             raise ConfigError(
-                f"actuator.w_max: {section['w_max']:g} rad/s must exceed actuator.w_min = {section['w_min']:g}"
+                f"actuator.w_max: {section['w_max']:g} rad/s must exceed "
+                f"actuator.w_min = {section['w_min']:g}"
             )
         if section["lag"]:
             for key in ("tau_up", "tau_down"):
@@ -118,26 +123,28 @@ class Rotors:
         names = [f.name for f in dataclasses.fields(R.RotorParams)]
         return R.RotorParams(**{k: np.asarray(section[k], dtype) for k in names})
 
-    def _command(self, u, p, ops):
-        T = R.desaturate(u, self.desaturation, self.layout, p, ops=ops)
-        return R.speeds(T, p), T
+    def _thrusts(self, u, p, ops):
+        return R.desaturate_flagged(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
 
     def realize(self, u, p, ops=None):
-        return R.mix(self._command(u, p, ops or R.EXACT)[1], self.layout, p)
+        return R.mix(self._thrusts(u, p, ops)[0], self.layout, p)
+
+    def prepare(self, u, p, ops=None):
+        """Speed commands ``omega_cmd (4, *batch)`` and the ``saturated`` flag of a command."""
+        T, saturated = self._thrusts(u, p, ops)
+        return {"omega_cmd": R.speeds(T, p), "saturated": saturated}
 
     def init(self, u, p):
-        return self._command(u, p, R.EXACT)[0]
+        return self.prepare(u, p)["omega_cmd"]
 
-    def step(self, w, u, p, h, ops=None):
-        ops = ops or R.EXACT
-        w_cmd, T_cmd = self._command(u, p, ops)
+    def step(self, w, cmd, p, h, ops=None):
+        w_cmd = cmd["omega_cmd"]
         if not self.lag:
             w = w_cmd
         thrust = p.kf * w * w
         U = R.mix(thrust, self.layout, p)
         w_next = R.lag(w, w_cmd, p, h) if self.lag else w_cmd
-        saturated = R.saturated(u, T_cmd, self.layout, p)
-        info = {"omega_cmd": w_cmd, "omega": w, "thrust": thrust, "saturated": saturated}
+        info = {"omega_cmd": w_cmd, "omega": w, "thrust": thrust, "saturated": cmd["saturated"]}
         return U, w_next, info
 
     @staticmethod

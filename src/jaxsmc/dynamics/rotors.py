@@ -103,23 +103,30 @@ def mix(T, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
     return jnp.stack([sum(c * t for c, t in zip(r, Ts)) for r in rows])
 
 
+def _columns(U, layout: str, p: RotorParams, spin=SPIN):
+    """Per rotor, the thrust of each wrench component: ``cols[j][i]`` = :math:`(M^{-1})_{ij} U_j`."""
+    rows, norms = _rows(layout, p, spin)
+    w = [u / n for u, n in zip(jnp.unstack(U), norms)]
+    return [[rows[j][i] * w[j] for i in range(4)] for j in range(4)]
+
+
 def allocate(U, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
     """Rotor thrusts :math:`T = M^{-1} U` ``(4, *batch)`` that give the wrench ``U`` exactly
     (with no limits)."""
-    rows, norms = _rows(layout, p, spin)
-    w = [u / n for u, n in zip(jnp.unstack(U), norms)]
-    return jnp.stack([sum(rows[j][i] * w[j] for j in range(4)) for i in range(4)])
+    cols = _columns(U, layout, p, spin)
+    return jnp.stack([sum(c[i] for c in cols) for i in range(4)])
 
 
 def _max4(T):
-    """Largest of the four rotors, ``(*batch)``. Pairwise maxima, not ``jnp.max``: the derivative of a
-    reduction divides by the count of entries equal to the result, which a fused backward pass that
-    recomputes the entries in float32 can find to be zero (NaN gradients, seen in tuning)."""
-    return functools.reduce(jnp.maximum, jnp.unstack(T))
+    """Largest of four per-rotor arrays, ``(*batch)``. Pairwise maxima, not ``jnp.max``: the
+    derivative of a reduction divides by the count of entries equal to the result, which a fused
+    backward pass that recomputes the entries in float32 can find to be zero (NaN gradients,
+    seen in tuning)."""
+    return functools.reduce(jnp.maximum, T)
 
 
 def _min4(T):
-    return functools.reduce(jnp.minimum, jnp.unstack(T))
+    return functools.reduce(jnp.minimum, T)
 
 
 def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT) -> jax.Array:
@@ -143,34 +150,45 @@ def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops 
     ``ops`` chooses the clips' derivatives: exact, or (``ste``, ``smooth``) those of a smooth clip
     (:meth:`jaxsmc.control.surrogates.Ops.clip`) so that a gradient sees the limits.
     """
+    return desaturate_flagged(U, scheme, layout, p, spin, ops)[0]
+
+
+def desaturate_flagged(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT):
+    """:func:`desaturate` and whether it had to change the command, ``(T (4, *batch), (*batch) bool)``."""
     lo, hi = p.T_min, p.T_max
     lo4, hi4 = (jnp.broadcast_to(v, U.shape[1:]) for v in (lo, hi))
-    clip = lambda T: ops.clip(T, lo4, hi4)  # noqa: E731
-    if scheme == "clip":
-        return clip(allocate(U, layout, p, spin))
-    if scheme == "crazyflie":
-        T = allocate(U, layout, p, spin)
-        excess = jnp.maximum(_max4(T) - hi, 0.0)
-        return clip(T - excess)
+    clip = lambda T: ops.clip(jnp.stack(T), lo4, hi4)  # noqa: E731
+    cols = _columns(U, layout, p, spin)
+    if scheme in ("clip", "crazyflie"):
+        T = [sum(c[i] for c in cols) for i in range(4)]
+        if scheme == "crazyflie":
+            excess = jnp.maximum(_max4(T) - hi, 0.0)
+            T = [t - excess for t in T]
+        return clip(T), (_min4(T) < lo) | (_max4(T) > hi)
     if scheme != "sequential":
         raise ValueError(f"unknown desaturation {scheme!r}; known: {', '.join(DESATURATIONS)}")
-    U1, U2, U3, U4 = jnp.unstack(U)
-    zero = jnp.zeros_like(U1)
-    T_rp = allocate(jnp.stack([U1, U2, U3, zero]), layout, p, spin)
-    mean = U1 / 4.0
+    mean = cols[0][0]  # U1 / 4, the same for every rotor
+    T_rp = [cols[0][i] + cols[1][i] + cols[2][i] for i in range(4)]
     spread = _max4(T_rp) - _min4(T_rp)
     room = hi - lo
     over = spread > room
-    T_rp = jnp.where(over, mean + (T_rp - mean) * (room / jnp.where(over, spread, 1.0)), T_rp)
+    shrink = room / jnp.where(over, spread, 1.0)
+    T_rp = [jnp.where(over, mean + (t - mean) * shrink, t) for t in T_rp]
     shift = jnp.clip(0.0, lo - _min4(T_rp), hi - _max4(T_rp))
-    T = T_rp + shift
-    yaw = allocate(jnp.stack([zero, zero, zero, U4]), layout, p, spin)
+    T = [t + shift for t in T_rp]
+    yaw = cols[3]
     # per rotor, the largest share of the yaw part it takes in range (1: all; no infinities,
     # whose products with zero cotangents XLA's fused backward pass turns into NaN)
-    safe = jnp.where(yaw == 0, 1.0, yaw)
-    reach = jnp.where(yaw > 0, (hi - T) / safe, jnp.where(yaw < 0, (lo - T) / safe, 1.0))
+    reach = [
+        jnp.where(
+            y > 0,
+            (hi - t) / jnp.where(y == 0, 1.0, y),
+            jnp.where(y < 0, (lo - t) / jnp.where(y == 0, 1.0, y), 1.0),
+        )
+        for t, y in zip(T, yaw)
+    ]
     alpha = jnp.clip(_min4(reach), 0.0, 1.0)
-    return clip(T + alpha * yaw)
+    return clip([t + alpha * y for t, y in zip(T, yaw)]), over | (shift != 0) | (alpha < 1)
 
 
 def speeds(T, p: RotorParams) -> jax.Array:
@@ -185,18 +203,10 @@ def lag(w, w_cmd, p: RotorParams, h) -> jax.Array:
     :math:`\omega_{cmd}` held, discretised exactly:
     :math:`\omega^+ = \omega_{cmd} + (\omega - \omega_{cmd})\,e^{-h/\tau}`, with
     :math:`\tau = \tau_{up}` when speeding up and :math:`\tau_{down}` when slowing down."""
-    tau = jnp.where(w_cmd >= w, p.tau_up, p.tau_down)
-    return w_cmd + (w - w_cmd) * jnp.exp(-h / tau)
+    decay = jnp.where(w_cmd >= w, jnp.exp(-h / p.tau_up), jnp.exp(-h / p.tau_down))
+    return w_cmd + (w - w_cmd) * decay
 
 
 def Omega_r(w, spin=SPIN) -> jax.Array:
     r""":math:`\Omega_r = \sum_i s_i\omega_i` ``(*batch)``, rad/s."""
     return sum(s * v for s, v in zip(spin, jnp.unstack(w)))
-
-
-def saturated(U, T, layout: str, p: RotorParams, spin=SPIN) -> jax.Array:
-    """Whether the desaturated thrusts ``T`` miss the wrench ``U`` (relative tolerance 1e-5 of
-    the largest wrench component the rotors can give), ``(*batch)`` bool."""
-    miss = jnp.abs(mix(T, layout, p, spin) - U)
-    scale = 4.0 * p.T_max * jnp.maximum(1.0, p.arm)
-    return jnp.max(miss, axis=0) > 1e-5 * scale

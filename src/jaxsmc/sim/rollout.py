@@ -130,6 +130,10 @@ def _measure(cfg: Config, x, k):
     return y, (y if cfg.noise is None else cfg.noise(y, k))
 
 
+UNROLL = 4
+"""Plant sub-steps per sample up to which the sub-steps are unrolled (a ``fori_loop`` above)."""
+
+
 def _delayed(cfg: Config, buf, seen):
     """``(what the controller sees, next buffer)``: the measurement ``sim.delay`` samples ago."""
     if cfg.sim.delay == 0:
@@ -204,9 +208,11 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     h = dt / n_sub
     feed = getattr(act, "feed", None)
 
-    def plant_step(x, a, u_cmd, t, dist):
+    prepare = getattr(act, "prepare", None)
+
+    def plant_step(x, a, cmd, t, dist):
         """One plant step of length ``h`` from ``t``: actuator, then integrator."""
-        U, a, info = act.step(a, u_cmd, cfg.actuator_params, h, cfg.ops)
+        U, a, info = act.step(a, cmd, cfg.actuator_params, h, cfg.ops)
         # U is read by the integrator's stages, the metrics and the divergence check: its
         # cotangent is summed once (docs/performance.md).
         U = cotangent_once(U)
@@ -224,13 +230,19 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         u_cmd, cs, sig = jax.lax.optimization_barrier(
             ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops)
         )
-        x, act_state, U, act_info = plant_step(c.x, c.act, u_cmd, t, c.dist)
+        # what the actuator makes of the held command, once a sample (the rotors: allocation,
+        # desaturation, speed commands); its sub-steps only integrate its memory
+        cmd = u_cmd if prepare is None else prepare(u_cmd, cfg.actuator_params, cfg.ops)
+        x, act_state, U, act_info = plant_step(c.x, c.act, cmd, t, c.dist)
         _check_stages(cfg, u_cmd, sig, U)
-        if n_sub > 1:
+        if 1 < n_sub <= UNROLL:  # a few sub-steps: unrolled (measured faster than a loop)
+            for j in range(1, n_sub):
+                x, act_state = plant_step(x, act_state, cmd, t + j * h, c.dist)[:2]
+        elif n_sub > UNROLL:
 
             def sub(j, xa):
                 t_j = t + j.astype(dtype) * h
-                return plant_step(*xa, u_cmd, t_j, c.dist)[:2]
+                return plant_step(*xa, cmd, t_j, c.dist)[:2]
 
             x, act_state = jax.lax.fori_loop(1, n_sub, sub, (x, act_state))
         if cfg.noise is not None or cfg.sim.delay:  # the true tracking errors
@@ -280,7 +292,8 @@ def init_carry(cfg: Config) -> Carry:
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
     act_state = act.init(u0, cfg.actuator_params)
     h = cfg.sim.dt / cfg.sim.substeps
-    U0, _, act_info = act.step(act_state, u0, cfg.actuator_params, h, cfg.ops)
+    cmd0 = act.prepare(u0, cfg.actuator_params, cfg.ops) if hasattr(act, "prepare") else u0
+    U0, _, act_info = act.step(act_state, cmd0, cfg.actuator_params, h, cfg.ops)
     d = cfg.sim.delay
     carry = Carry(
         x=cfg.x0,
