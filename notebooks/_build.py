@@ -370,13 +370,13 @@ tunes against the tail of the scenario costs (CVaR).""",
 from jaxsmc.robust import sets as Z
 from jaxsmc.workflows import run_attack, run_replay_scenario
 
-T = 0.5 if SMALL else 5.0
+T = 0.3 if SMALL else 5.0
 # start at rest on the helix: the ITAE then measures what the disturbance does, not the paper's
 # initial transient (its x0 has a 1 rad tilt)
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}", "sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"])
 dset = Z.DisturbanceSet(K=3, J=1, D=(1.0,) * 6, D_rate=(3.0,) * 6, mass=(0.0, 0.0), inertia=(0.0, 0.0),
                         drag=(0.0, 0.0), position=(0.0, 0.0), velocity=(0.0, 0.0), angle=(0.0, 0.0),
-                        rate=(0.0, 0.0), step_time=(0.1, 0.4) if SMALL else (0.5, 4.5))
+                        rate=(0.0, 0.0), step_time=(0.1, 0.25) if SMALL else (0.5, 4.5))
 print(dset.dim(), "coordinates per scenario; ramp rise time", round(dset.tau, 3), "s")
 starts, budget = (8, 16) if SMALL else (256, 2048)
 res = run_attack(raw, "out_05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
@@ -413,25 +413,25 @@ from jaxsmc.tuner import reparam as R
 from jaxsmc.workflows.attack_job import nominal_scale
 
 base = default_config()
-base["optim"].update(steps=2 if SMALL else 30, val_every=1 if SMALL else 5, horizons=[[0, 0.3 if SMALL else 2.0]], warmup=1)
+base["optim"].update(steps=2 if SMALL else 30, val_every=2 if SMALL else 5, horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
 base["scenarios"].update(batch=4 if SMALL else 16, val=4 if SMALL else 32, test=4 if SMALL else 64)
-base["eval"] = {"T": 0.5 if SMALL else 5.0}
+base["eval"] = {"T": 0.3 if SMALL else 5.0}
 base["cost"]["chatter_from"] = 0.05 if SMALL else 1.0
 base["baseline"]["method"] = "none"
+base["robust"] = {"mode": "cvar", "alpha": 0.75}
+run = Run(validate(base), jax.devices(), log=lambda s: None)   # one run context: compiled once
 results = {}
 for mode in ("none", "cvar"):
-    tc = copy.deepcopy(base); tc["robust"] = {"mode": mode, "alpha": 0.75}
-    run = Run(validate(tc), jax.devices(), log=lambda s: None)
-    results[mode] = (run, train(run, Path(f"out_05/tune_{mode}"))["u"])""",
+    run.tc["robust"]["mode"] = mode
+    results[mode] = train(run, Path(f"out_05/tune_{mode}"))["u"]""",
         ),
         (
             "code",
-            """run = results["none"][0]
-n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
+            """n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
 cfg_e = run.cfg(Te)
 ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, 8 if SMALL else 128)
 rows = []
-for name, u in {"paper": run.u0, "nominal-tuned": results["none"][1], "CVaR-tuned": results["cvar"][1]}.items():
+for name, u in {"paper": run.u0, "nominal-tuned": results["none"], "CVaR-tuned": results["cvar"]}.items():
     ho = run.cost_of(u, "test", n, Te)
     ctx.cfg = R.apply(cfg_e, run.params, u)
     worst, _ = A.gradient_attack(ctx, 2 * ctx.starts, seed=7, keep=1)
