@@ -54,8 +54,11 @@ def rows(preset: str, tuned: str, pid: str | None) -> list[tuple[str, list, str 
 def measure(preset: str, over: list, gains: str | None, n: int, T: float, seed: int) -> dict:
     import jaxsmc
     from jaxsmc.batch import scenarios as S
+    from jaxsmc.sim import config as C
 
-    raw = jaxsmc.load(preset, overrides=[f"sim.T={T}", *over], gains_file=gains)
+    # the overrides first (a controller.kind resets the gains), then the gains file
+    raw = C.apply_overrides(C.read_preset(preset), [f"sim.T={T}", *over])
+    raw = C.validate(C.apply_gains_file(raw, gains) if gains else raw)
     _, m = E.evaluate(jaxsmc.build(raw), S.load_spec("rest"), n=n, seed=seed, split="test")
     ok = ~np.asarray(m.diverged)
     itae = np.asarray(m.itae)[:3].sum(0)[ok]
@@ -79,7 +82,8 @@ def main():
     ap.add_argument("--n", type=int, default=1024)
     ap.add_argument("--T", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=None)
+    ap.add_argument("--out", default=None, help="Markdown file, rewritten after every row")
+    ap.add_argument("--only", default=None, help="rows whose label contains this text")
     args = ap.parse_args()
     E.configure_cpu_devices()
     lines = [
@@ -91,6 +95,8 @@ def main():
         "|---|---|---|---|---|---|",
     ]
     for label, over, gains in rows(args.preset, args.tuned, args.pid):
+        if args.only and args.only not in label:
+            continue
         r = measure(args.preset, over, gains, args.n, args.T, args.seed)
         f = lambda p: f"{p[0]:.3g} ({p[1]:.3g})"  # noqa: E731
         line = (
@@ -99,10 +105,8 @@ def main():
         )
         print(line, flush=True)
         lines.append(line)
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        Path(args.out).write_text(text)
-    print(text)
+        if args.out:
+            Path(args.out).write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
