@@ -189,9 +189,10 @@ def test_chattering_multiplier_follows_validation_and_is_traced(tmp_path):
     # the weight enters the loss linearly through the chattering term, and is an argument
     u = out["final_u"]
     l1, t1, _ = run.value_and_grad(u, 0, 0.5)
-    size = run._grads[run.horizon(0)]._cache_size()
+    jitted = run._grads[run.horizon(0)].jitted  # the jax.jit inside batch.evaluate.OnMesh
+    size = jitted._cache_size()
     l2, _, _ = run.value_and_grad(u, 0, 2.0)
-    assert run._grads[run.horizon(0)]._cache_size() == size
+    assert jitted._cache_size() == size
     np.testing.assert_allclose(float(l2) - float(l1), 1.5 * float(t1["chatter"]), rtol=1e-4)
 
 
