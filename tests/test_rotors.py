@@ -257,3 +257,16 @@ def test_conditioning_keeps_the_surfaces_and_adaptive_gains_from_winding_up():
     S_con, z_con = out["conditioned"]
     assert np.all(S_con < 0.2 * S_off)
     assert np.all(z_con < z_off)
+
+
+@pytest.mark.parametrize("scheme", R.DESATURATIONS)
+def test_realized_wrench_is_the_mix_of_the_desaturated_thrusts(scheme):
+    """What a saturation-aware controller is told it gets equals the mixer of the thrusts the
+    rotors are given (the sequential scheme reads it off its steps)."""
+    p = _cfg("paper-rotors").actuator_params
+    rng = np.random.default_rng(2)
+    U = jnp.asarray(rng.uniform([-10, -20, -20, -5], [80, 20, 20, 5], (256, 4)).T)
+    want = R.mix(R.desaturate(U, scheme, "x", p), "x", p)
+    np.testing.assert_allclose(
+        np.asarray(R.realized(U, scheme, "x", p)), np.asarray(want), rtol=1e-10, atol=1e-10
+    )

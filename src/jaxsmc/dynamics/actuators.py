@@ -127,7 +127,7 @@ class Rotors:
         return R.desaturate_flagged(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
 
     def realize(self, u, p, ops=None):
-        return R.mix(self._thrusts(u, p, ops)[0], self.layout, p)
+        return R.realized(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
 
     def prepare(self, u, p, ops=None):
         """Speed commands ``omega_cmd (4, *batch)`` and the ``saturated`` flag of a command."""

@@ -155,6 +155,21 @@ def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops 
 
 def desaturate_flagged(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT):
     """:func:`desaturate` and whether it had to change the command, ``(T (4, *batch), (*batch) bool)``."""
+    T, saturated, _ = _desaturate(U, scheme, layout, p, spin, ops)
+    return T, saturated
+
+
+def realized(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT) -> jax.Array:
+    """The wrench :math:`M\\,T` of the desaturated thrusts, ``(4, *batch)``. For ``sequential`` it is
+    read off the scheme's steps, :math:`(4c, f U_2, f U_3, \alpha U_4)` (the roll/pitch scale
+    :math:`f`, collective :math:`c`, yaw share :math:`\alpha`), which the mixer of its thrusts gives
+    up to rounding."""
+    T, _, wrench = _desaturate(U, scheme, layout, p, spin, ops)
+    return mix(T, layout, p, spin) if wrench is None else wrench
+
+
+def _desaturate(U, scheme, layout, p, spin, ops):
+    """``(T, saturated, wrench or None)``."""
     lo, hi = p.T_min, p.T_max
     lo4, hi4 = (jnp.broadcast_to(v, U.shape[1:]) for v in (lo, hi))
     clip = lambda T: ops.clip(jnp.stack(T), lo4, hi4)  # noqa: E731
@@ -164,31 +179,36 @@ def desaturate_flagged(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, o
         if scheme == "crazyflie":
             excess = jnp.maximum(_max4(T) - hi, 0.0)
             T = [t - excess for t in T]
-        return clip(T), (_min4(T) < lo) | (_max4(T) > hi)
+        return clip(T), (_min4(T) < lo) | (_max4(T) > hi), None
     if scheme != "sequential":
         raise ValueError(f"unknown desaturation {scheme!r}; known: {', '.join(DESATURATIONS)}")
-    mean = cols[0][0]  # U1 / 4, the same for every rotor
-    T_rp = [cols[0][i] + cols[1][i] + cols[2][i] for i in range(4)]
-    spread = _max4(T_rp) - _min4(T_rp)
+    # T_i = c + d_i + alpha y_i: collective c (U1/4 as commanded), roll/pitch part d (zero mean over
+    # the rotors), yaw part y_i = s_i q, q = U4 / (4 kappa), the same size on every rotor
+    mean = cols[0][0]
+    d = [cols[1][i] + cols[2][i] for i in range(4)]
+    d_hi, d_lo = _max4(d), _min4(d)
     room = hi - lo
-    over = spread > room
-    shrink = room / jnp.where(over, spread, 1.0)
-    T_rp = [jnp.where(over, mean + (t - mean) * shrink, t) for t in T_rp]
-    shift = jnp.clip(0.0, lo - _min4(T_rp), hi - _max4(T_rp))
-    T = [t + shift for t in T_rp]
-    yaw = cols[3]
-    # per rotor, the largest share of the yaw part it takes in range (1: all; no infinities,
-    # whose products with zero cotangents XLA's fused backward pass turns into NaN)
-    reach = [
-        jnp.where(
-            y > 0,
-            (hi - t) / jnp.where(y == 0, 1.0, y),
-            jnp.where(y < 0, (lo - t) / jnp.where(y == 0, 1.0, y), 1.0),
-        )
-        for t, y in zip(T, yaw)
-    ]
-    alpha = jnp.clip(_min4(reach), 0.0, 1.0)
-    return clip([t + alpha * y for t, y in zip(T, yaw)]), over | (shift != 0) | (alpha < 1)
+    over = d_hi - d_lo > room
+    shrink = room / jnp.where(over, d_hi - d_lo, 1.0)  # roll and pitch scaled, their ratio kept
+    d = [jnp.where(over, v * shrink, v) for v in d]
+    d_hi, d_lo = jnp.where(over, d_hi * shrink, d_hi), jnp.where(over, d_lo * shrink, d_lo)
+    c = jnp.clip(mean, lo - d_lo, hi - d_hi)  # the least change of thrust that fits
+    T = [c + v for v in d]
+    q = cols[3][0] * spin[0]  # U4 / (4 kappa)
+    up = [i for i in range(4) if spin[i] > 0]
+    down = [i for i in range(4) if spin[i] < 0]
+    # headroom of the rotors the yaw part raises and lowers, for either sign of q
+    pos = _min4([hi - T[i] for i in up] + [T[i] - lo for i in down])
+    neg = _min4([T[i] - lo for i in up] + [hi - T[i] for i in down])
+    size = jnp.abs(q)
+    share = jnp.clip(jnp.where(q > 0, pos, neg) / jnp.where(size > 0, size, 1.0), 0.0, 1.0)
+    alpha = jnp.where(size > 0, share, 1.0)
+    yaw = alpha * q
+    T = [t + s * yaw for t, s in zip(T, spin)]
+    U1, U2, U3, U4 = jnp.unstack(U)
+    f = jnp.where(over, shrink, 1.0)
+    wrench = jnp.stack([4.0 * c, U2 * f, U3 * f, U4 * alpha])
+    return clip(T), over | (c != mean) | (alpha < 1), wrench
 
 
 def speeds(T, p: RotorParams) -> jax.Array:
