@@ -87,6 +87,7 @@ def metrics_dict(m: Metrics) -> dict:
         "t_div": float(m.t_div) if m.diverged else None,
         "errors": per_error,
         "inputs": per_input,
+        "sat_share": float(m.sat_share[0]),
     }
 
 

@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._pytree import pytree_dataclass
+from ..control import references
 from ..dynamics import disturbances as D
 from ..sim.config import Config, ConfigError
 
@@ -356,8 +357,6 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
 def _at_rest(base: Config, offset, B: int):
     """Initial states ``(12, B)`` at rest and level at the reference's starting point (yaw: the
     reference's) plus ``offset (3, B)`` in position."""
-    from ..control import references
-
     r0 = references.at(base.reference, jnp.zeros((), base.x0.dtype))[0]  # (x, y, z, psi, ...)
     r0 = jnp.broadcast_to(r0.reshape(4, -1), (4, B))
     zero = jnp.zeros((B,), base.x0.dtype)

@@ -141,6 +141,13 @@ def _delayed(cfg: Config, buf, seen):
     return buf[0], jnp.concatenate([buf[1:], seen[None]])
 
 
+def _prepare(cfg: Config, u):
+    """What the actuator makes of a held command, once a sample (its optional ``prepare``; the
+    command itself without one)."""
+    prepare = getattr(cfg.actuator, "prepare", None)
+    return u if prepare is None else prepare(u, cfg.actuator_params, cfg.ops)
+
+
 def _upright(cfg: Config, x):
     """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees."""
     names = cfg.model.state_names
@@ -208,8 +215,6 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     h = dt / n_sub
     feed = getattr(act, "feed", None)
 
-    prepare = getattr(act, "prepare", None)
-
     def plant_step(x, a, cmd, t, dist):
         """One plant step of length ``h`` from ``t``: actuator, then integrator."""
         U, a, info = act.step(a, cmd, cfg.actuator_params, h, cfg.ops)
@@ -232,7 +237,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         )
         # what the actuator makes of the held command, once a sample (the rotors: allocation,
         # desaturation, speed commands); its sub-steps only integrate its memory
-        cmd = u_cmd if prepare is None else prepare(u_cmd, cfg.actuator_params, cfg.ops)
+        cmd = _prepare(cfg, u_cmd)
         x, act_state, U, act_info = plant_step(c.x, c.act, cmd, t, c.dist)
         _check_stages(cfg, u_cmd, sig, U)
         if 1 < n_sub <= UNROLL:  # a few sub-steps: unrolled (measured faster than a loop)
@@ -292,8 +297,7 @@ def init_carry(cfg: Config) -> Carry:
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
     act_state = act.init(u0, cfg.actuator_params)
     h = cfg.sim.dt / cfg.sim.substeps
-    cmd0 = act.prepare(u0, cfg.actuator_params, cfg.ops) if hasattr(act, "prepare") else u0
-    U0, _, act_info = act.step(act_state, cmd0, cfg.actuator_params, h, cfg.ops)
+    U0, _, act_info = act.step(act_state, _prepare(cfg, u0), cfg.actuator_params, h, cfg.ops)
     d = cfg.sim.delay
     carry = Carry(
         x=cfg.x0,
