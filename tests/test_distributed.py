@@ -1,7 +1,8 @@
 """Several processes as one run (jaxsmc.distributed): where a process stands, the pre-flight
-check, bad input, the launcher, and (slow) results and gradients equal to one process's, and a
-process killed mid-run."""
+check, bad input, the launcher, and (slow) results, attacks and gradients equal to one process's,
+and a process killed mid-run."""
 
+import csv
 import json
 import os
 import signal
@@ -17,6 +18,7 @@ import pytest
 from jaxsmc.cli import main
 from jaxsmc.distributed import Cluster, DistributedError, check_address, rendezvous, resolve
 from jaxsmc.distributed.launch import free_port
+from jaxsmc.robust.attack import METHODS
 from jaxsmc.sim.config import ConfigError
 
 HERE = Path(__file__).parent
@@ -150,6 +152,7 @@ def test_rendezvous_missing_process_and_unreachable_coordinator_time_out():
 # --- bad input on the command line --------------------------------------------------------------
 
 
+@pytest.mark.parametrize("command", [["evaluate", "--scenarios", "8"], ["attack"]])
 @pytest.mark.parametrize(
     "args, match",
     [
@@ -158,13 +161,13 @@ def test_rendezvous_missing_process_and_unreachable_coordinator_time_out():
         (["--num-processes", "2", "--process-id", "0"], "coordinator's address is not given"),
     ],
 )
-def test_cli_bad_cluster_is_one_line_exit_2(tmp_path, capsys, monkeypatch, args, match):
+def test_cli_bad_cluster_is_one_line_exit_2(tmp_path, capsys, monkeypatch, command, args, match):
     for k in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"):
         monkeypatch.delenv(k, raising=False)
     out = tmp_path / "e"
-    assert main(["evaluate", "--scenarios", "8", "--distributed", *args, "--out", str(out)]) == 2
+    assert main([*command, "--distributed", *args, "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("jaxsmc evaluate: error: ") and match in err
+    assert err.count("\n") == 1 and err.startswith(f"jaxsmc {command[0]}: error: ") and match in err
     assert not out.exists()
 
 
@@ -213,6 +216,15 @@ def test_launch_refuses_a_command_that_does_not_distribute(capsys):
     assert "'simulate' does not run on several processes" in capsys.readouterr().err
 
 
+def test_launch_takes_attack(monkeypatch):
+    import jaxsmc.distributed.launch as L
+
+    seen = []
+    monkeypatch.setattr(L, "launch", lambda argv, n, **kw: seen.append((argv, n)) or 0)
+    assert main(["launch", "-n", "2", "--", "attack", "--budget", "8", "--out", "x"]) == 0
+    assert seen == [(["attack", "--budget", "8", "--out", "x"], 2)]
+
+
 def test_launch_stops_and_reports_a_failing_process(tmp_path):
     p = _run(
         [*JAXSMC, "launch", "-n", "2", "--", "evaluate", "--scenarios", "8", "--family", "nonesuch"]
@@ -254,6 +266,47 @@ def test_two_processes_evaluate_like_one_process_with_two_devices(tmp_path):
         np.testing.assert_array_equal(r1[k], r2[k], err_msg=k)
     # only process 0 wrote, and everything it wrote is complete
     assert not list((tmp_path / "two").rglob(".*.tmp"))
+
+
+ATTACK = ["attack", "--x64", "--set", "sim.T=0.25", "--K", "2", "--J", "1", "--starts", "4", "--budget", "8"]
+ATTACK += ["--keep", "4", "--popsize", "4", "--no-figures"]
+
+
+@pytest.mark.slow
+def test_two_processes_attack_like_one_process_with_two_devices(tmp_path):
+    one = _run([*JAXSMC, *ATTACK, "--out", str(tmp_path / "one")], _env(JAX_NUM_CPU_DEVICES=2))
+    assert one.returncode == 0, one.stderr
+    # each process its own --out: process 1 must write nothing, not even to its own
+    port = free_port()
+    procs = [
+        subprocess.Popen(
+            [*JAXSMC, *ATTACK, "--distributed", "--dist-timeout", "120", "--out", str(tmp_path / f"two{i}")],
+            env=_member(port, i),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    assert "2 cpu device(s)" in one.stdout and "2 cpu device(s)" in outs[0][0]
+    assert "attacking" not in outs[1][0]  # process 1 prints nothing of its own (gloo may)
+    assert not (tmp_path / "two1").exists()
+    a, b = tmp_path / "one", tmp_path / "two0"
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert len([f for f in files if f.parent.name == "worst"]) == 12
+    # the worst scenarios of every method, their re-scored costs included, byte for byte
+    for f in files:
+        if f.parent.name == "worst" or f.name == "attack.json":
+            assert (a / f).read_bytes() == (b / f).read_bytes(), f
+    s1, s2 = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    assert s1["scale"] == s2["scale"] and s1["methods"].keys() == s2["methods"].keys() == {*METHODS}
+    for m in METHODS:
+        assert s1["methods"][m]["worst"] == s2["methods"][m]["worst"], m
+    h1, h2 = (list(csv.DictReader((d / "history.csv").read_text().splitlines())) for d in (a, b))
+    assert len(h1) == 6 and [{**r, "seconds": 0} for r in h1] == [{**r, "seconds": 0} for r in h2]
 
 
 @pytest.mark.slow

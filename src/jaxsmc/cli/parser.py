@@ -65,8 +65,8 @@ def _common(full_config: bool = True) -> argparse.ArgumentParser:
 
 def distributed_options() -> argparse.ArgumentParser:
     """The options of a command that runs on several processes (``jax.distributed``): a parent
-    parser for ``evaluate``, ``tune``, ``bench`` and any other command that evaluates on a mesh
-    (``parents=[distributed_options()]``; the command then reads ``args.distributed``)."""
+    parser for ``evaluate``, ``tune``, ``bench``, ``attack`` and any other command that evaluates
+    on a mesh (``parents=[distributed_options()]``; the command then reads ``args.distributed``)."""
     p = argparse.ArgumentParser(add_help=False)
     g = p.add_argument_group("several processes (docs/sharding.md; jaxsmc launch starts them on one machine)")
     g.add_argument(
@@ -280,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "attack",
-        parents=[common],
+        parents=[common, dist],
         formatter_class=_Fmt,
         help="search a bounded disturbance set for the worst scenarios of the gains",
         description="Maximise a cost of the closed loop over a bounded set of scenarios (per "

@@ -46,15 +46,17 @@ def _spec(a):
     return P(*([None] * (np.ndim(a) - 1)), E.AXIS)
 
 
-def _compile(local, example: Z.Point, devices, out_specs):
+def _compile(local, example: Z.Point, devices, out_specs) -> E.OnMesh:
+    """``local(cfg, points, scale)`` over a mesh of ``devices`` (the points split, the rest
+    replicated); over several processes the outputs are gathered so that every process has them."""
     mesh = Mesh(np.array(devices), (E.AXIS,))
     fn = jax.shard_map(
         local, mesh=mesh, in_specs=(P(), jax.tree.map(_spec, example), P()), out_specs=out_specs
     )
     rep = NamedSharding(mesh, P())
-    return jax.jit(
-        fn, in_shardings=(rep, jax.tree.map(lambda a: NamedSharding(mesh, _spec(a)), example), rep)
-    )
+    ins = (rep, jax.tree.map(lambda a: NamedSharding(mesh, _spec(a)), example), rep)
+    outs = rep if E._spans_processes(devices) else None
+    return E.OnMesh(jax.jit(fn, in_shardings=ins, out_shardings=outs), ins, devices)
 
 
 def make_cost_fn(cfg: Config, dset: Z.DisturbanceSet, cost: Callable, example: Z.Point, devices, tile=E.TILE):

@@ -20,6 +20,7 @@ import jax
 import numpy as np
 
 from ..batch.evaluate import select_devices
+from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json, write_npz
 from ..robust import attack as A
 from ..robust import costs as C
@@ -34,11 +35,12 @@ MANIFEST = "attack.json"
 
 
 class AttackStopped(KeyboardInterrupt):
-    """An attack stopped by an interrupt; the worst scenarios so far are in ``out/worst`` and the
-    same call with ``resume=True`` continues."""
+    """An attack stopped by an interrupt; the worst scenarios so far are in ``out/worst`` (when
+    ``exported``, else only in its state) and the same call with ``resume=True`` continues."""
 
-    def __init__(self, out: Path, method: str, rollouts: int):
-        super().__init__(f"{method} stopped after {rollouts} rollouts; worst so far in {out / 'worst'}")
+    def __init__(self, out: Path, method: str, rollouts: int, exported: bool = True):
+        where = out / ("worst" if exported else STATE)
+        super().__init__(f"{method} stopped after {rollouts} rollouts; worst so far in {where}")
         self.out, self.method, self.rollouts = out, method, rollouts
 
 
@@ -50,6 +52,9 @@ def nominal_scale(cfg) -> dict:
 
 
 def _save_state(out: Path, results: dict, partial: dict | None):
+    """Write where each method stands into ``out/attack_state.npz`` (process 0 only)."""
+    if not is_writer():
+        return
     arrays, meta = {}, {}
     for method, (worst, hist, done) in results.items():
         meta[method] = {"history": hist, "done": done}
@@ -151,7 +156,10 @@ def run_attack(
     ``out``: ``worst/<method>_<rank>.toml`` (the ``keep`` worst of each method, replayable),
     ``history.csv``, ``table.md``, ``summary.json``, ``fig_cost_vs_budget.png`` and
     ``fig_worst_trajectories.png``. Returns ``worst`` (method -> worst cost), ``table`` and
-    ``paths``; an interrupt raises :class:`AttackStopped` after saving."""
+    ``paths``; an interrupt raises :class:`AttackStopped` after saving. In a run of several
+    processes (:mod:`jaxsmc.distributed`) every process runs every evaluation of every method (the
+    same seeds and the same gathered costs give every process the same points) and gets the same
+    worst costs; process 0 alone reads and writes ``out``."""
     C.get(cost)
     for m in methods:
         if m not in A.METHODS:
@@ -176,16 +184,8 @@ def run_attack(
         "popsize": popsize,
         "dtype": dtype,
     }
-    prior = {}
-    if resume:
-        if not (out / MANIFEST).exists() or not (out / STATE).exists():
-            raise ConfigError(f"--resume {out}: no interrupted attack there ({MANIFEST}, {STATE})")
-        if json.loads((out / MANIFEST).read_text()) != json.loads(json.dumps(manifest)):
-            raise ConfigError(f"--resume {out}: that attack was made with other settings")
-        prior = _load_state(out, keep)
-    elif (out / STATE).exists():
-        raise ConfigError(f"{out} already holds an attack; continue it with --resume or choose another --out")
-    write_json(out / MANIFEST, manifest)
+    # process 0 owns the directory; the other processes of a distributed run get its state
+    prior = share(lambda: _prior(out, manifest, resume, keep))
     scale = nominal_scale(cfg)
     ctx = A.Context(cfg, dset, cost, scale, devs, starts)
     log(
@@ -214,9 +214,12 @@ def run_attack(
         except A.AttackInterrupted as stop:
             results[m] = (stop.worst, stop.history, False)
             _save_state(out, results, {"method": m, **stop.state})
-            if stop.worst.values is not None:
+            # re-scoring is collective: the other processes, interrupted elsewhere, cannot join
+            # it; a distributed attack's worst are exported when it is resumed
+            exported = stop.worst.values is not None and jax.process_count() == 1
+            if exported:
                 _export(ctx, raw, results, out, dtype)
-            raise AttackStopped(out, m, stop.state["rollouts"]) from None
+            raise AttackStopped(out, m, stop.state["rollouts"], exported) from None
         results[m] = (worst, hist, True)
         _save_state(out, results, None)
     paths = _export(ctx, raw, results, out, dtype)
@@ -226,6 +229,9 @@ def run_attack(
         m: {"worst": float(w.values[0]), "rollouts": h[-1]["rollouts"], "seconds": h[-1]["seconds"]}
         for m, (w, h, _) in results.items()
     }
+    found = {m: s["worst"] for m, s in summary.items()}
+    if not is_writer():
+        return {"worst": found, "table": table, "paths": []}
     paths += [
         atomic_write(out / "history.csv", _history_csv(history)),
         atomic_write(out / "table.md", table),
@@ -236,16 +242,36 @@ def run_attack(
 
         paths.append(RP.cost_vs_budget(history, cost, out))
         paths.append(_trajectory_figure(raw, dset, results, out))
-    return {"worst": {m: s["worst"] for m, s in summary.items()}, "table": table, "paths": paths}
+    return {"worst": found, "table": table, "paths": paths}
+
+
+def _prior(out: Path, manifest: dict, resume: bool, keep: int) -> dict:
+    """Where each method of the attack in ``out`` stood (``resume``: it must be an interrupted
+    attack with the same ``manifest``), or nothing for a new attack (``out`` must hold none);
+    writes the manifest."""
+    prior = {}
+    if resume:
+        if not (out / MANIFEST).exists() or not (out / STATE).exists():
+            raise ConfigError(f"--resume {out}: no interrupted attack there ({MANIFEST}, {STATE})")
+        if json.loads((out / MANIFEST).read_text()) != json.loads(json.dumps(manifest)):
+            raise ConfigError(f"--resume {out}: that attack was made with other settings")
+        prior = _load_state(out, keep)
+    elif (out / STATE).exists():
+        raise ConfigError(f"{out} already holds an attack; continue it with --resume or choose another --out")
+    write_json(out / MANIFEST, manifest)
+    return prior
 
 
 def _export(ctx: A.Context, raw: dict, results: dict, out: Path, dtype: str) -> list[Path]:
-    """Re-score each method's kept points and write them as ``worst/<method>_<rank>.toml``."""
+    """Re-score each method's kept points (on every process) and write them as
+    ``worst/<method>_<rank>.toml`` (process 0)."""
     paths = []
     for m, (worst, _, _) in results.items():
         if worst.values is None:
             continue
         vals = _rescore(ctx, worst)
+        if not is_writer():
+            continue
         order = np.argsort(-vals, kind="stable")
         pts = jax.tree.map(np.asarray, worst.points)
         for rank, i in enumerate(order):
