@@ -225,6 +225,33 @@ def test_launch_takes_attack(monkeypatch):
     assert seen == [(["attack", "--budget", "8", "--out", "x"], 2)]
 
 
+def test_core_shares_cut_the_cores_into_equal_consecutive_shares():
+    from jaxsmc.distributed.launch import core_shares
+
+    assert core_shares(2, [0, 1]) == [(0,), (1,)]
+    assert core_shares(2, [0, 1, 2, 3, 4]) == [(0, 1), (2, 3)]
+    assert core_shares(3, [4, 5, 6, 7, 8, 9]) == [(4, 5), (6, 7), (8, 9)]
+    assert core_shares(3, [0, 1]) is None
+
+
+def test_launch_binds_each_process_to_its_share_of_the_cores(tmp_path):
+    import io
+
+    from jaxsmc.distributed.launch import core_shares, launch
+
+    shares = core_shares(2)
+    if shares is None:
+        pytest.skip("needs 2 cores and a platform that binds processes to cores")
+    fake = tmp_path / "python"
+    show = "import os; print(sorted(os.sched_getaffinity(0)))"
+    fake.write_text(f"#!/bin/sh\nexec {sys.executable} -c '{show}'\n")
+    fake.chmod(0o755)
+    out = io.BytesIO()
+    assert launch(["evaluate"], 2, python=str(fake), out=out) == 0
+    lines = sorted(out.getvalue().decode().splitlines())
+    assert lines == [f"[{i}] {list(s)}" for i, s in enumerate(shares)]
+
+
 def test_launch_stops_and_reports_a_failing_process(tmp_path):
     p = _run(
         [*JAXSMC, "launch", "-n", "2", "--", "evaluate", "--scenarios", "8", "--family", "nonesuch"]

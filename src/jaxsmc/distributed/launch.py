@@ -4,7 +4,10 @@ they print with ``[i]``, and stops them all as soon as one fails.
 
 Each process gets JAX's variables (``JAX_COORDINATOR_ADDRESS`` = 127.0.0.1 and a free port,
 ``JAX_NUM_PROCESSES``, ``JAX_PROCESS_ID``) and ``JAX_NUM_CPU_DEVICES`` (its XLA CPU devices, one
-by default: N processes of one device each use N cores).
+by default: N processes of one device each use N cores). Where the machine has at least N cores
+for this process, process ``i`` is bound to its own share of them (:func:`core_shares`): unbound,
+two processes of one device each ran the `jaxsmc bench` forward pass at 0.57x the throughput of
+one process with two devices on a 2-core machine, bound at 0.95x (docs/sharding.md).
 """
 
 from __future__ import annotations
@@ -40,6 +43,25 @@ def child_env(i: int, n: int, port: int, cpu_devices: int, base=os.environ) -> d
     }
 
 
+def core_shares(n: int, cores: Sequence[int] | None = None) -> list[tuple[int, ...]] | None:
+    """The cores of each of ``n`` processes: ``cores`` (default: those this process may run on)
+    cut into ``n`` consecutive shares of equal size, the remainder left out; None when there are
+    fewer cores than processes or the platform cannot bind processes to cores."""
+    if cores is None:
+        if not hasattr(os, "sched_getaffinity"):
+            return None
+        cores = sorted(os.sched_getaffinity(0))
+    k = len(cores) // n
+    if k < 1:
+        return None
+    return [tuple(cores[i * k : (i + 1) * k]) for i in range(n)]
+
+
+def _bind(cores):
+    """The ``preexec_fn`` of a child bound to ``cores`` (None: unbound)."""
+    return None if cores is None else (lambda: os.sched_setaffinity(0, cores))
+
+
 def _pump(i: int, stream, out, lock: threading.Lock) -> None:
     for line in iter(stream.readline, b""):
         with lock:
@@ -69,9 +91,14 @@ def launch(
         cmd.append("--distributed")
     lock = threading.Lock()
     procs, pumps = [], []
+    shares = core_shares(n) or [None] * n
     for i in range(n):
         p = subprocess.Popen(
-            cmd, env=child_env(i, n, port, cpu_devices), stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+            cmd,
+            env=child_env(i, n, port, cpu_devices),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_bind(shares[i]),
         )
         procs.append(p)
         pumps.append(threading.Thread(target=_pump, args=(i, p.stdout, out, lock), daemon=True))
