@@ -11,7 +11,7 @@ wn) on ONE device, times both, then runs each once under ``jax.profiler`` and so
 
 Profiled kernel times include the profiler's own cost per kernel, so read shares, not seconds.
 
-    python benchmarks/gradient_profile.py [--batch 512] [--horizon 0.4] [--top 15]
+    python benchmarks/gradient_profile.py [--preset paper] [--batch 512] [--horizon 0.4] [--top 15]
 """
 
 from __future__ import annotations
@@ -104,18 +104,19 @@ def source_table(hlo: str):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--preset", default="paper", help="preset or airframe (its own controller and plant)")
     p.add_argument("--batch", type=int, default=512, help="scenarios (one tile, one device)")
     p.add_argument("--horizon", type=float, default=0.4, help="simulated seconds")
     p.add_argument("--top", type=int, default=15, help="source functions listed")
     a = p.parse_args(argv)
-    cfg = build(load("paper", overrides=[f"sim.T={a.horizon}"]), np.float32)
+    cfg = build(load(a.preset, overrides=[f"sim.T={a.horizon}"]), np.float32)
     sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), a.batch)
     dev = jax.devices()[:1]
     fwd = E.make_evaluator(cfg, sc, dev).lower(cfg, sc).compile()
     grad = E.make_value_and_grad(cfg, sc, dev, _paper_cost).lower(cfg, sc).compile()
     tf, tg = best(fwd, cfg, sc), best(grad, cfg, sc)
     n = cfg.sim.n_steps
-    print(f"paper closed loop, {a.batch} scenarios x {n} steps, float32, 1 {dev[0].platform} device")
+    print(f"{a.preset} closed loop, {a.batch} scenarios x {n} steps, float32, 1 {dev[0].platform} device")
     print(f"forward {tf:.3f} s, gradient {tg:.3f} s: {tg / tf:.2f}x")
     for label, fn in (("forward", fwd), ("gradient", grad)):
         where = source_table(fn.as_text()) if label == "gradient" else {}
