@@ -403,3 +403,41 @@ def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
     assert again.returncode == 0, again.stderr
     assert f"resuming: {len(kept)} chunk(s)" in again.stdout
     assert json.loads((out / "summary.json").read_text())["n"] == 4096
+
+
+@pytest.mark.slow
+def test_a_killed_process_stops_a_distributed_attack_and_resume_continues(tmp_path):
+    out = tmp_path / "a"
+    args = ["attack", "--set", "sim.T=0.5", "--starts", "64", "--budget", "4096", "--no-figures"]
+    args += ["--method", "gradient,random", "--out", str(out)]
+    port = free_port()
+    procs = [
+        subprocess.Popen(
+            [*JAXSMC, *args, "--distributed", "--dist-timeout", "20"],
+            env=_member(port, i),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    deadline = time.monotonic() + 240
+    while not (out / "attack_state.npz").exists() and time.monotonic() < deadline:  # gradient done
+        assert procs[0].poll() is None, procs[0].communicate()[1]
+        time.sleep(0.1)
+    procs[1].send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    err = procs[0].communicate(timeout=120)[1]
+    assert procs[0].returncode == 1, err
+    assert time.monotonic() - t_kill < 40, "not within the timeout"
+    line = next(ln for ln in err.splitlines() if "error" in ln)
+    assert "another process is gone" in line and line.endswith("continue with the same command and --resume")
+    # nothing half-written: the finished method's state, no exported scenarios, no temporary files
+    assert not (out / "worst").exists() and not (out / "summary.json").exists()
+    assert not list(out.rglob(".*.tmp"))
+    again = _run([*JAXSMC, *args, "--resume"], _env(), timeout=600)
+    assert again.returncode == 0, again.stderr
+    steps = [ln.split(":")[0].strip() for ln in again.stderr.splitlines() if "/4096 rollouts" in ln]
+    assert steps and set(steps) == {"random"}  # the finished gradient search is not run again
+    summary = json.loads((out / "summary.json").read_text())["methods"]
+    assert set(summary) == {"gradient", "random"} and len(list((out / "worst").glob("*.toml"))) == 10

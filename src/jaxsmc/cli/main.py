@@ -58,6 +58,14 @@ def _cluster(args):
     return resolve(**opts, **({} if timeout is None else {"timeout": timeout}))
 
 
+CONTINUE = {
+    "tune": ("continue with jaxsmc tune --resume OUT",),
+    "attack": ("continue with the same command and --resume",),
+}
+"""How a distributed command that stopped on a failed process continues, where it is not the same
+command again (an evaluation keeps its finished chunks; a tuning and an attack their checkpoint)."""
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -99,7 +107,7 @@ def main(argv=None) -> int:
     except Exception as err:
         if cluster is None or not isinstance(err, jax.errors.JaxRuntimeError):
             raise
-        leave(f"{prog}: error: {describe_failure(err)}", 1)
+        leave(f"{prog}: error: {describe_failure(err, *CONTINUE.get(args.command, ()))}", 1)
     return 0
 
 

@@ -97,13 +97,13 @@ def leave(message: str, code: int) -> NoReturn:
     os._exit(code)
 
 
-def describe_failure(err: BaseException) -> str:
+def describe_failure(err: BaseException, how: str = "run the same command again to continue") -> str:
     """One line for a runtime error of a multi-process run (a collective that failed because a
-    process died or cannot be reached)."""
+    process died or cannot be reached), ending with ``how`` the user continues."""
     first = next((ln.strip() for ln in str(err).splitlines() if ln.strip()), type(err).__name__)
     return (
         f"process {jax.process_index()} of {jax.process_count()}: the run stopped, another process "
-        f"is gone or failed ({first[:300]}); run the same command again to continue"
+        f"is gone or failed ({first[:300]}); {how}"
     )
 
 
