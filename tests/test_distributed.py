@@ -365,14 +365,13 @@ def test_two_processes_gradient_equals_one_process_gradient(tmp_path):
     assert any(np.any(np.asarray(v) != 0) for v in g1["grad"].values())
 
 
-@pytest.mark.slow
-def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
-    out = tmp_path / "e"
-    args = ["evaluate", "--scenarios", "4096", "--chunk", "256", "--set", "sim.T=1", "--replays", "0"]
+def _kill_second_when(args, ready):
+    """Start ``jaxsmc *args`` as 2 processes (timeout 20 s), SIGKILL process 1 once ``ready()``;
+    returns the processes and the time of the kill."""
     port = free_port()
     procs = [
         subprocess.Popen(
-            [*JAXSMC, *args, "--distributed", "--dist-timeout", "20", "--out", str(out)],
+            [*JAXSMC, *args, "--distributed", "--dist-timeout", "20"],
             env=_member(port, i),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
@@ -381,11 +380,20 @@ def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
         for i in range(2)
     ]
     deadline = time.monotonic() + 240
-    while not list((out / "chunks").glob("chunk_00001.npz")) and time.monotonic() < deadline:
+    while not ready() and time.monotonic() < deadline:
         assert procs[0].poll() is None, procs[0].communicate()[1]
-        time.sleep(0.2)
+        time.sleep(0.1)
     procs[1].send_signal(signal.SIGKILL)
-    t_kill = time.monotonic()
+    return procs, time.monotonic()
+
+
+@pytest.mark.slow
+def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
+    out = tmp_path / "e"
+    args = ["evaluate", "--scenarios", "4096", "--chunk", "256", "--set", "sim.T=1", "--replays", "0"]
+    procs, t_kill = _kill_second_when(
+        [*args, "--out", str(out)], lambda: (out / "chunks/chunk_00001.npz").exists()
+    )
     err = procs[0].communicate(timeout=120)[1]
     assert procs[0].returncode not in (0, None), err
     assert time.monotonic() - t_kill < 40, "not within the timeout"
@@ -410,23 +418,7 @@ def test_a_killed_process_stops_a_distributed_attack_and_resume_continues(tmp_pa
     out = tmp_path / "a"
     args = ["attack", "--set", "sim.T=0.5", "--starts", "64", "--budget", "4096", "--no-figures"]
     args += ["--method", "gradient,random", "--out", str(out)]
-    port = free_port()
-    procs = [
-        subprocess.Popen(
-            [*JAXSMC, *args, "--distributed", "--dist-timeout", "20"],
-            env=_member(port, i),
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for i in range(2)
-    ]
-    deadline = time.monotonic() + 240
-    while not (out / "attack_state.npz").exists() and time.monotonic() < deadline:  # gradient done
-        assert procs[0].poll() is None, procs[0].communicate()[1]
-        time.sleep(0.1)
-    procs[1].send_signal(signal.SIGKILL)
-    t_kill = time.monotonic()
+    procs, t_kill = _kill_second_when(args, (out / "attack_state.npz").exists)  # gradient done
     err = procs[0].communicate(timeout=120)[1]
     assert procs[0].returncode == 1, err
     assert time.monotonic() - t_kill < 40, "not within the timeout"
