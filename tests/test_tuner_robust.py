@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from tiny_tuning import tiny
 
+from jaxsmc.robust import costs as C
+from jaxsmc.robust import sets as Z
 from jaxsmc.sim.config import ConfigError
 from jaxsmc.tuner import robust as RB
 from jaxsmc.tuner.run import Run
@@ -34,6 +36,7 @@ def test_cvar_at_the_quantile_is_the_mean_of_the_tail_and_weights_only_the_tail(
         ({"every": 0}, "robust.every"),
         ({"weight": 1.5}, "robust.weight"),
         ({"mode": "minmax", "set": "no_such_set.toml"}, "does not exist"),
+        ({"attack_cost": "worst"}, "robust.attack_cost: expected 'tuning' or one of itae, ise, peak"),
     ],
 )
 def test_bad_robust_section_names_the_field(over, needle):
@@ -52,3 +55,19 @@ def test_a_robust_step_gives_a_finite_loss_at_least_the_mean(mode):
     assert np.isfinite(float(loss)) and all(np.all(np.isfinite(np.asarray(v))) for v in g.values())
     if mode == "cvar":  # the CVaR of a batch is at least its mean
         assert float(loss) >= float(plain) - 1e-6
+
+
+@pytest.mark.slow
+def test_the_pool_attack_maximises_the_named_cost():
+    tc = tiny(
+        robust={"mode": "minmax", "pool": 2, "attack_steps": 2, "attack_cost": "peak"},
+        optim={"horizons": [[0, 0.1]]},
+    )
+    run = Run(tc, jax.devices()[:2])
+    assert RB._attack_cost(run, 0.1) is C.peak
+    P = RB.refresh(run, run.u0, 0)
+    start = Z.sample(P.dset, jax.random.fold_in(jax.random.key(0), 77), P.ctx.starts, P.ctx.cfg.x0.dtype)
+    # the pool is the highest peaks among the sampled start and its ascent step: rank by rank, at
+    # least the start's
+    pool, first = np.sort(P.ctx.forward(P.points)), np.sort(P.ctx.forward(start))
+    assert np.all(pool >= first - 1e-7) and pool[-1] > first[-1]

@@ -25,6 +25,22 @@ def quick(tc: dict) -> dict:
     return tc
 
 
+def compare_size(tc: dict, steps: int, batch: int = 16, quick: bool = False, horizon: float = 2.0) -> dict:
+    """The size of the comparison scripts: ``steps`` steps of ``batch`` training scenarios of
+    ``horizon`` seconds, validation every 5 steps on 32 scenarios and 64 held out, both at 5 s;
+    ``quick``: a toy size for CI (4 steps of 4 scenarios at 0.3 s, 4 scenarios at 0.5 s)."""
+    tc = copy.deepcopy(tc)
+    tc["optim"].update(steps=steps, val_every=5, checkpoint_every=5, horizons=[[0, horizon]], warmup=2)
+    tc["scenarios"].update(batch=batch, val=32, test=64)
+    tc["eval"] = {"T": 5.0}
+    if quick:
+        tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.3]], warmup=1)
+        tc["scenarios"].update(batch=4, val=4, test=4)
+        tc["eval"] = {"T": 0.5}
+        tc["cost"]["chatter_from"] = 0.05
+    return tc
+
+
 def start_jax():
     """JAX with one XLA CPU device per core (set before its backends start); returns ``jax``."""
     import jax

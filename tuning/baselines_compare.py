@@ -13,27 +13,18 @@ Compilation is warmed up before any clock starts.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
+from _common import compare_size, load, start_jax  # noqa: E402
 
 
 def small(tc: dict, quick: bool) -> dict:
-    tc = copy.deepcopy(tc)
-    tc["optim"].update(steps=20, val_every=5, checkpoint_every=5, horizons=[[0, 2.0]], warmup=2)
-    tc["scenarios"].update(batch=16, val=32, test=64)
-    tc["eval"] = {"T": 5.0}
-    tc["baseline"].update(batch=4)
-    if quick:
-        tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.3]], warmup=1)
-        tc["scenarios"].update(batch=4, val=4, test=4)
-        tc["eval"] = {"T": 0.5}
-        tc["cost"]["chatter_from"] = 0.05
-        tc["baseline"].update(batch=2, popsize=4)
+    tc = compare_size(tc, 20, quick=quick)
+    tc["baseline"].update({"batch": 2, "popsize": 4} if quick else {"batch": 4})
     return tc
 
 
@@ -45,8 +36,6 @@ def main(argv=None):
     ap.add_argument("--sigma-time", type=float, default=0.5, help="the sigma0 also run at equal wall-clock")
     ap.add_argument("--quick", action="store_true", help="a toy size, for CI")
     args = ap.parse_args(argv)
-
-    from _common import load, start_jax
 
     jax = start_jax()
 

@@ -1,38 +1,49 @@
 """Nominal against robust tuning: the default tuning shrunk, run with ``robust.mode`` none, cvar
 and minmax (pool attacked in ``robust_set.toml``); each result (and the paper gains) evaluated on
 held-out ``test`` scenarios (mean tracking, chattering, total cost; paper = 1) and by a fresh
-gradient attack in the same set (worst ITAE, another seed than the min-max pool's). Writes
-``table.md`` and ``results.json`` into ``--out``.
+gradient attack in the same set (worst ITAE, another seed than the min-max pool's). Every run
+has the same tuning cost (``--w-chatter``, ``--chatter-cap``, ``--dual-rate``) and budget; only
+the loss differs. Writes ``table.md`` and ``results.json`` into ``--out``.
 
-    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax] [--quick]
+    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax] [--x0 rest] [--quick]
+
+``--x0 rest`` (default) starts every rollout (training, validation, held-out, pool and fresh
+attack) at rest on the reference, the helix's start, so that every cost measures the response to
+the disturbance and the mismatch; ``--x0 paper`` keeps the paper's initial state (1 m / 1 rad off
+the reference), whose ITAE is mostly the initial transient.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
+from _common import compare_size, load, start_jax  # noqa: E402
+
+X0 = {"rest": "[1,0,0,1,0,0.5,0,0,0,0,0,0]", "paper": None}
+"""The initial states of ``--x0``: at rest on the helix's start (x, dx, y, dy, z, dz, ...), or the
+preset's own."""
 
 
-def small(tc: dict, quick: bool) -> dict:
-    tc = copy.deepcopy(tc)
-    tc["optim"].update(steps=30, val_every=5, checkpoint_every=5, horizons=[[0, 2.0]], warmup=2)
-    tc["scenarios"].update(batch=16, val=32, test=64)
-    tc["eval"] = {"T": 5.0}
+def small(tc: dict, args) -> dict:
+    tc = compare_size(tc, args.steps, args.batch, args.quick, args.horizon)
+    tc["cost"].update(w_chatter=args.w_chatter, chatter_cap=args.chatter_cap, dual_rate=args.dual_rate)
     tc["baseline"]["method"] = "none"
-    tc["robust"] = {"alpha": 0.75, "every": 5, "pool": 16, "attack_steps": 2, "weight": 0.5}
-    tc["robust"]["set"] = str(HERE / "robust_set.toml")
-    if quick:
-        tc["optim"].update(steps=2, val_every=1, checkpoint_every=1, horizons=[[0, 0.3]], warmup=1)
-        tc["scenarios"].update(batch=4, val=4, test=4)
-        tc["eval"] = {"T": 0.5}
-        tc["cost"]["chatter_from"] = 0.05
-        tc["robust"].update(pool=2, attack_steps=1)
+    tc["robust"] = {
+        "alpha": args.alpha,
+        "every": args.every,
+        "pool": 2 if args.quick else args.pool,
+        "attack_steps": 2,
+        "weight": args.weight,
+        "attack_cost": args.attack_cost,
+        "set": str(HERE / "robust_set.toml"),
+    }
+    if X0[args.x0] is not None:
+        tc["base"]["set"] = [*tc["base"]["set"], f"sim.x0={X0[args.x0]}"]
     return tc
 
 
@@ -42,10 +53,29 @@ def main(argv=None):
     ap.add_argument("--modes", nargs="+", default=["none", "cvar", "minmax"])
     ap.add_argument("--starts", type=int, default=256, help="starts of the fresh attack")
     ap.add_argument("--iters", type=int, default=4, help="iterations of the fresh attack")
+    ap.add_argument("--x0", choices=list(X0), default="rest", help="initial state of every rollout")
+    ap.add_argument("--steps", type=int, default=30, help="tuning steps of every run")
+    ap.add_argument("--horizon", type=float, default=2.0, help="seconds of every training rollout")
+    ap.add_argument("--batch", type=int, default=16, help="training scenarios per step")
+    ap.add_argument("--w-chatter", type=float, default=0.5, help="cost.w_chatter of every run")
+    ap.add_argument(
+        "--chatter-cap",
+        type=float,
+        default=0.0,
+        help="cost.chatter_cap of every run (0: off; 1: the paper's)",
+    )
+    ap.add_argument(
+        "--dual-rate", type=float, default=0.0, help="cost.dual_rate of every run (needs --chatter-cap)"
+    )
+    ap.add_argument("--alpha", type=float, default=0.75, help="robust.alpha (cvar)")
+    ap.add_argument("--pool", type=int, default=16, help="robust.pool (minmax)")
+    ap.add_argument("--every", type=int, default=5, help="robust.every (minmax)")
+    ap.add_argument("--weight", type=float, default=0.5, help="robust.weight (minmax)")
+    ap.add_argument(
+        "--attack-cost", default="itae", help="robust.attack_cost (minmax): 'tuning' or a cost name"
+    )
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-
-    from _common import load, start_jax
 
     jax = start_jax()
 
@@ -59,9 +89,9 @@ def main(argv=None):
 
     out = Path(args.out)
     dset = Z.load_set(str(HERE / "robust_set.toml"))
-    gains, runs = {}, {}
+    gains, runs, wall = {}, {}, {}
     for mode in args.modes:
-        tc = small(load("default.toml"), args.quick)
+        tc = small(load("default.toml"), args)
         tc["robust"]["mode"] = mode
         tc = validate(tc)
         run = Run(tc, jax.devices(), log=lambda s: None)
@@ -69,7 +99,10 @@ def main(argv=None):
         gains["paper"] = run.u0
         gains[{"none": "nominal-tuned"}.get(mode, f"{mode}-tuned")] = res["u"]
         runs[mode] = run
-        print(f"{mode}: best step {res['step']}, val {res['val']['total']:.3f}", flush=True)
+        wall[mode] = res["history"][-1]["wall_s"]
+        print(
+            f"{mode}: best step {res['step']}, val {res['val']['total']:.3f}, {wall[mode]:.0f} s", flush=True
+        )
     run = runs[args.modes[0]]
     tc = run.tc
     n_test, T = tc["scenarios"]["test"], tc["eval"]["T"]
@@ -93,22 +126,32 @@ def main(argv=None):
         )
         print(rows[-1], flush=True)
     nom = next((r for r in rows if r["gains"] == "nominal-tuned"), None)
+    r = tc["robust"]
     lines = [
+        f"Setting: --x0 {args.x0}, {tc['optim']['steps']} steps of {tc['scenarios']['batch']} scenarios at "
+        f"{tc['optim']['horizons'][0][1]:g} s, cost.w_chatter {tc['cost']['w_chatter']:g}, "
+        f"chatter_cap {tc['cost']['chatter_cap']:g}, dual_rate {tc['cost']['dual_rate']:g}; cvar alpha "
+        f"{r['alpha']:g}; minmax pool {r['pool']} refreshed every {r['every']} steps by "
+        f"{r['attack_steps']} iterations on '{r['attack_cost']}', weight {r['weight']:g}. Tuning seconds: "
+        + ", ".join(f"{m} {w:.0f}" for m, w in wall.items())
+        + ".",
+        "",
         f"Held-out: {n_test} `test` scenarios of '{tc['scenarios']['family']}', {T:g} s, exact controller "
         "(paper = 1). Fresh attack: projected gradient ascent on the ITAE in tuning/robust_set.toml, "
         f"{starts} starts x {args.iters} iterations, seed 12345.",
         "",
         "| gains | held-out cost | held-out tracking | held-out chattering | diverged "
-        "| fresh-attack worst ITAE | worst / nominal-tuned | held-out tracking / nominal-tuned |",
-        "|---|---|---|---|---|---|---|---|",
+        "| fresh-attack worst ITAE | worst / nominal-tuned | held-out cost / nominal-tuned "
+        "| held-out tracking / nominal-tuned |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        rel = "" if nom is None else f"{r['attack_worst_itae'] / nom['attack_worst_itae']:.3f}"
-        relm = "" if nom is None else f"{r['heldout_tracking'] / nom['heldout_tracking']:.3f}"
+    rel = lambda row, k: "" if nom is None else f"{row[k] / nom[k]:.3f}"  # noqa: E731
+    for row in rows:
         lines.append(
-            f"| {r['gains']} | {r['heldout_total']:.3f} | {r['heldout_tracking']:.3f} | "
-            f"{r['heldout_chatter']:.3f} | {r['heldout_failures']} | "
-            f"{r['attack_worst_itae']:.5g} | {rel} | {relm} |"
+            f"| {row['gains']} | {row['heldout_total']:.3f} | {row['heldout_tracking']:.3f} | "
+            f"{row['heldout_chatter']:.3f} | {row['heldout_failures']} | {row['attack_worst_itae']:.5g} | "
+            + " | ".join(rel(row, k) for k in ("attack_worst_itae", "heldout_total", "heldout_tracking"))
+            + " |"
         )
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text("\n".join(lines) + "\n")

@@ -12,7 +12,8 @@ bounds, ``[scenarios]`` the scenario family and split sizes, ``[cost]`` the weig
 the CVaR at level ``alpha`` of each minibatch's scenario costs, or ``"minmax"`` the mean cost of a
 pool of ``pool`` scenarios of the disturbance set ``set`` (a TOML file of :mod:`jaxsmc.robust.sets`,
 ``""``: its defaults) that an ``attack_steps``-step attack refreshes every ``every`` steps, with
-``weight`` and the minibatch's with ``1 - weight``; :mod:`jaxsmc.tuner.robust`). A run that
+``weight`` and the minibatch's with ``1 - weight``; ``attack_cost``: what the attack maximises,
+``"tuning"`` the tuning cost or a cost of :mod:`jaxsmc.robust.costs`; :mod:`jaxsmc.tuner.robust`). A run that
 cannot go on raises :class:`TuningError`.
 """
 
@@ -70,6 +71,7 @@ SCHEMA = {
         "attack_steps": 3,
         "weight": 0.5,
         "set": "",
+        "attack_cost": "tuning",
     },
 }
 
@@ -182,6 +184,12 @@ def validate(raw: dict) -> dict:
     _num("robust.weight", r["weight"], 0.0, 1.0)
     if not isinstance(r["set"], str):
         raise ConfigError(f'robust.set: expected a file name or "", got {r["set"]!r}')
+    from ..robust.costs import COSTS
+
+    if r["attack_cost"] not in ("tuning", *COSTS):
+        raise ConfigError(
+            f"robust.attack_cost: expected 'tuning' or one of {', '.join(COSTS)}, got {r['attack_cost']!r}"
+        )
     if r["mode"] == "minmax":
         from ..robust.sets import load_set
 

@@ -16,11 +16,12 @@ worst :math:`(1-\alpha)` share of the scenarios.
 
 **Min-max.** A pool of ``robust.pool`` points of the disturbance set ``robust.set``
 (:mod:`jaxsmc.robust.sets`) is refreshed every ``robust.every`` steps by ``robust.attack_steps``
-iterations of the projected gradient attack (:func:`jaxsmc.robust.attack.gradient_attack`) on the
-tuning cost at the current gains, started from the previous pool (the first from sampled points);
-the loss is :math:`(1-w)` times the minibatch's mean cost plus :math:`w` = ``robust.weight`` times the
-pool's mean cost (the pool alone, :math:`w = 1`, is the pure min-max; the minibatch keeps the
-nominal performance in view).
+iterations of the projected gradient attack (:func:`jaxsmc.robust.attack.gradient_attack`) on
+``robust.attack_cost`` (the tuning cost, or a cost of :mod:`jaxsmc.robust.costs`) at the current
+gains, started from the previous pool (the first from sampled points). The loss, the tuning cost
+whatever the attack maximised, is :math:`(1-w)` times the minibatch's mean cost plus
+:math:`w` = ``robust.weight`` times the pool's mean cost (the pool alone, :math:`w = 1`, is the
+pure min-max; the minibatch keeps the nominal performance in view).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 
 from ..batch import evaluate as E
 from ..robust import attack as A
+from ..robust import costs as C
 from ..robust import sets as Z
 from . import reparam as R
 
@@ -92,16 +94,26 @@ def pool(run) -> Pool:
         dset = Z.load_set(r["set"] or None)
         T = run.horizon(0)
         cfg = run.cfg(T, train=True)
-        scale = {"tv0": [1.0] * 4, "T": T}
         n = run.pad(r["pool"])
-        ctx = A.Context(cfg, dset, _attack_cost(run, T), scale, run.devices, n)
+        ctx = A.Context(cfg, dset, _attack_cost(run, T), _attack_scale(run, T), run.devices, n)
         run._evals["pool"] = Pool(dset, ctx)
     return run._evals["pool"]
 
 
 def _attack_cost(run, T):
+    """What the pool's attack maximises at horizon ``T`` (``robust.attack_cost``): the tuning cost,
+    or a cost of :mod:`jaxsmc.robust.costs` (its chattering relative to the paper gains' on the
+    training split)."""
+    name = run.tc["robust"]["attack_cost"]
+    if name != "tuning":
+        return C.get(name)
     cost = run.train_cost(T)
     return lambda m, scale: cost(m)[0]
+
+
+def _attack_scale(run, T) -> dict:
+    norm = run.norm("train", run.pad(run.tc["scenarios"]["batch"]), T, train=True)
+    return {"tv0": [float(v) for v in norm["chatter"]], "T": T}
 
 
 def refresh(run, u, step) -> Pool:
@@ -110,7 +122,7 @@ def refresh(run, u, step) -> Pool:
     P = pool(run)
     T = run.horizon(step)
     P.ctx.cfg = R.apply(run.cfg(T, train=True), run.params, u)
-    P.ctx.cost = _attack_cost(run, T)
+    P.ctx.cost, P.ctx.scale = _attack_cost(run, T), _attack_scale(run, T)
     P.ctx._fns = {}  # the cost closes over the horizon's normalisers
     n = P.ctx.starts
     start = P.points
@@ -125,7 +137,6 @@ def refresh(run, u, step) -> Pool:
 
 def _minmax(run, u, step, w_c):
     r = run.tc["robust"]
-    loss_t, terms_t, g_t = run.value_and_grad(u, step, w_c, plain=True)
     P = pool(run)
     if P.points is None or step - P.refreshed_at >= r["every"]:
         P = refresh(run, u, step)
@@ -145,5 +156,8 @@ def _minmax(run, u, step, w_c):
         )
     loss_p, terms_p, g_p = run.grad_in_u(base, u, run._grads[key], jax.tree.map(np.asarray, P.points), w_c)
     w = r["weight"]
+    if w == 1.0:  # the pure min-max: the minibatch is not rolled out
+        return loss_p, terms_p, g_p
+    loss_t, terms_t, g_t = run.value_and_grad(u, step, w_c, plain=True)
     mix = lambda a, b: (1.0 - w) * a + w * b  # noqa: E731
     return mix(loss_t, loss_p), jax.tree.map(mix, terms_t, terms_p), jax.tree.map(mix, g_t, g_p)
