@@ -46,9 +46,12 @@ def test_bad_robust_section_names_the_field(over, needle):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["cvar", "minmax"])
-def test_a_robust_step_gives_a_finite_loss_at_least_the_mean(mode):
-    tc = tiny(robust={"mode": mode, "pool": 2, "every": 2, "attack_steps": 1}, optim={"horizons": [[0, 0.1]]})
+@pytest.mark.parametrize("mode, weight", [("cvar", 0.5), ("minmax", 0.5), ("minmax", 1.0)])
+def test_a_robust_step_gives_a_finite_loss_at_least_the_mean(mode, weight):
+    tc = tiny(
+        robust={"mode": mode, "pool": 2, "every": 2, "attack_steps": 1, "weight": weight},
+        optim={"horizons": [[0, 0.1]]},
+    )
     run = Run(tc, jax.devices()[:2])
     plain, _, _ = run.value_and_grad(run.u0, 0, plain=True)
     loss, terms, g = run.value_and_grad(run.u0, 0)
@@ -59,9 +62,11 @@ def test_a_robust_step_gives_a_finite_loss_at_least_the_mean(mode):
 
 @pytest.mark.slow
 def test_the_pool_attack_maximises_the_named_cost():
+    # at rest on the reference, so that the peak error is the disturbance's
     tc = tiny(
         robust={"mode": "minmax", "pool": 2, "attack_steps": 2, "attack_cost": "peak"},
         optim={"horizons": [[0, 0.1]]},
+        base={"set": ["sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"]},
     )
     run = Run(tc, jax.devices()[:2])
     assert RB._attack_cost(run, 0.1) is C.peak
