@@ -37,7 +37,7 @@ def small(tc: dict, args) -> dict:
         "alpha": args.alpha,
         "every": args.every,
         "pool": 2 if args.quick else args.pool,
-        "attack_steps": 2,
+        "attack_steps": 1 if args.quick else args.attack_steps,
         "weight": args.weight,
         "attack_cost": args.attack_cost,
         "set": str(HERE / "robust_set.toml"),
@@ -71,6 +71,9 @@ def main(argv=None):
     ap.add_argument("--pool", type=int, default=16, help="robust.pool (minmax)")
     ap.add_argument("--every", type=int, default=5, help="robust.every (minmax)")
     ap.add_argument("--weight", type=float, default=0.5, help="robust.weight (minmax)")
+    ap.add_argument(
+        "--attack-steps", type=int, default=2, help="robust.attack_steps (minmax): iterations per refresh"
+    )
     ap.add_argument(
         "--attack-cost", default="itae", help="robust.attack_cost (minmax): 'tuning' or a cost name"
     )
