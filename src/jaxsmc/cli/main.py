@@ -15,6 +15,7 @@ import sys
 
 from .. import registry
 from ..distributed import DistributedError, describe_failure, leave, resolve, start
+from ..distributed.runtime import AGAIN
 from ..sim.config import ConfigError
 from .commands import tune_config
 from .parser import build_parser
@@ -59,11 +60,12 @@ def _cluster(args):
 
 
 CONTINUE = {
-    "tune": ("continue with jaxsmc tune --resume OUT",),
-    "attack": ("continue with the same command and --resume",),
+    "tune": "continue with jaxsmc tune --resume OUT",
+    "attack": "continue with the same command and --resume",
 }
 """How a distributed command that stopped on a failed process continues, where it is not the same
-command again (an evaluation keeps its finished chunks; a tuning and an attack their checkpoint)."""
+command again (:data:`jaxsmc.distributed.runtime.AGAIN`: an evaluation keeps its finished chunks; a
+tuning and an attack keep their checkpoint and need ``--resume``)."""
 
 
 def main(argv=None) -> int:
@@ -107,7 +109,7 @@ def main(argv=None) -> int:
     except Exception as err:
         if cluster is None or not isinstance(err, jax.errors.JaxRuntimeError):
             raise
-        leave(f"{prog}: error: {describe_failure(err, *CONTINUE.get(args.command, ()))}", 1)
+        leave(f"{prog}: error: {describe_failure(err, CONTINUE.get(args.command, AGAIN))}", 1)
     return 0
 
 

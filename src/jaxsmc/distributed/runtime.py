@@ -97,7 +97,11 @@ def leave(message: str, code: int) -> NoReturn:
     os._exit(code)
 
 
-def describe_failure(err: BaseException, how: str = "run the same command again to continue") -> str:
+AGAIN = "run the same command again to continue"
+"""How a run that stopped on a failed process continues, unless its command says otherwise."""
+
+
+def describe_failure(err: BaseException, how: str = AGAIN) -> str:
     """One line for a runtime error of a multi-process run (a collective that failed because a
     process died or cannot be reached), ending with ``how`` the user continues."""
     first = next((ln.strip() for ln in str(err).splitlines() if ln.strip()), type(err).__name__)

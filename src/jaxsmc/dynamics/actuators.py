@@ -123,15 +123,12 @@ class Rotors:
         names = [f.name for f in dataclasses.fields(R.RotorParams)]
         return R.RotorParams(**{k: np.asarray(section[k], dtype) for k in names})
 
-    def _thrusts(self, u, p, ops):
-        return R.desaturate_flagged(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
-
     def realize(self, u, p, ops=None):
         return R.realized(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
 
     def prepare(self, u, p, ops=None):
         """Speed commands ``omega_cmd (4, *batch)`` and the ``saturated`` flag of a command."""
-        T, saturated = self._thrusts(u, p, ops)
+        T, saturated = R.desaturate_flagged(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
         return {"omega_cmd": R.speeds(T, p), "saturated": saturated}
 
     def init(self, u, p):
