@@ -99,6 +99,17 @@ def test_validation_order():
     assert C.better(over, feas, cap=0.0)  # no cap: the cost alone
 
 
+def test_selection_on_an_attack_takes_the_lowest_worst_case_within_the_cost_limit():
+    row = lambda t, w, c=0.9, f=0: {"failures": f, "total": t, "chatter": c, "worst": w}  # noqa: E731
+    # costlier but within the limit: the worst case decides
+    assert C.better(row(1.05, 0.5), row(1.0, 1.0), limit=1.1)
+    assert not C.better(row(1.2, 0.1), row(1.0, 1.0), limit=1.1)  # over the limit
+    assert C.better(row(1.15, 0.9), row(1.2, 0.1), limit=1.1)  # then the smaller excess
+    assert not C.better(row(1.0, 0.1, c=1.2), row(1.0, 1.0), cap=1.0, limit=1.1)  # chattering first
+    assert not C.better(row(1.0, 0.1, f=1), row(1.0, 1.0), limit=1.1)  # failures before all
+    assert C.better(row(9.0, 0.5), row(1.0, 1.0), limit=float("inf"))  # slack 0: no limit
+
+
 def test_dual_step_known_answer():
     tc = tiny(cost={"w_chatter": 0.5, "chatter_cap": 1.0, "dual_rate": 2.0})
     assert C.dual_step(0.5, 1.25, tc) == pytest.approx(0.5 * np.exp(0.5))

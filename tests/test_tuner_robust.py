@@ -37,6 +37,11 @@ def test_cvar_at_the_quantile_is_the_mean_of_the_tail_and_weights_only_the_tail(
         ({"weight": 1.5}, "robust.weight"),
         ({"mode": "minmax", "set": "no_such_set.toml"}, "does not exist"),
         ({"attack_cost": "worst"}, "robust.attack_cost: expected 'tuning' or one of itae, ise, peak"),
+        ({"select": "worst"}, "robust.select: expected 'val' or 'attack'"),
+        ({"slack": 0.5}, "robust.slack: 0 (off) or a factor of at least 1"),
+        ({"val_starts": 0}, "robust.val_starts"),
+        ({"val_iters": 1.5}, "robust.val_iters: expected an integer"),
+        ({"select": "attack", "set": "no_such_set.toml"}, "does not exist"),
     ],
 )
 def test_bad_robust_section_names_the_field(over, needle):
@@ -76,3 +81,22 @@ def test_the_pool_attack_maximises_the_named_cost():
     # least the start's
     pool, first = np.sort(P.ctx.forward(P.points)), np.sort(P.ctx.forward(start))
     assert np.all(pool >= first - 1e-7) and pool[-1] > first[-1]
+
+
+@pytest.mark.slow
+def test_selection_on_the_validation_attack(tmp_path):
+    from jaxsmc.tuner.loop import train
+
+    tc = tiny(
+        robust={"select": "attack", "val_starts": 2, "val_iters": 1, "attack_cost": "itae", "slack": 0.0},
+        optim={"horizons": [[0, 0.1]], "steps": 4, "val_every": 2, "checkpoint_every": 2},
+        base={"set": ["sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"]},
+    )
+    run = Run(tc, jax.devices()[:2])
+    res = train(run, tmp_path)
+    rows = [r for r in res["history"] if r["val_total"] is not None]
+    assert len(rows) == 2 and all(np.isfinite(r["val_worst"]) and r["val_worst"] > 0 for r in rows)
+    # no limit, no cap, no failures: the best is the lowest worst case, the start's included
+    w0 = RB.val_worst(run, run.u0)
+    assert RB.val_worst(run, run.u0) == w0  # the same starts at every validation
+    assert res["val"]["worst"] == min([w0] + [r["val_worst"] for r in rows])

@@ -215,7 +215,7 @@ def test_toy_double_integrator_super_twisting_tuning_reduces_cost():
     assert float(vg(logk)[0]) < 0.6 * float(first)
 
 
-SCRIPTS = ["tune_default.py", "fair_comparison.py", "pareto_chattering.py"]
+SCRIPTS = ["tune_default.py", "fair_comparison.py", "pareto_chattering.py", "robust_compare.py"]
 
 
 @pytest.mark.slow
@@ -232,6 +232,11 @@ def test_tuning_scripts_run_at_smoke_size(script, tmp_path):
         assert all("tuned (gradient)" in r for r in rows.values())  # every controller tuned
         assert "start gains" in rows["lsmc"]  # from tuning/lsmc_start.toml
         assert (tmp_path / "runs/fair_comparison/compare_tuned/table.md").exists()
+    if script == "robust_compare.py":
+        rows = {r["gains"]: r for r in json.loads((tmp_path / "runs/robust/results.json").read_text())}
+        fine = {"cvar-fine-tuned", "minmax-fine-tuned", "nominal-continued"}
+        assert set(rows) == {"paper", "nominal-tuned", *fine}
+        assert all(r["attack_worst_itae"] > 0 and r["heldout_failures"] == 0 for r in rows.values())
     if script == "pareto_chattering.py":
         assert (tmp_path / "runs/pareto_chattering/pareto.png").exists()
 

@@ -1,11 +1,21 @@
 """Nominal against robust tuning: the default tuning shrunk, run with ``robust.mode`` none, cvar
 and minmax (pool attacked in ``robust_set.toml``); each result (and the paper gains) evaluated on
-held-out ``test`` scenarios (mean tracking, chattering, total cost; paper = 1) and by a fresh
-gradient attack in the same set (worst ITAE, another seed than the min-max pool's). Every run
-has the same tuning cost (``--w-chatter``, ``--chatter-cap``, ``--dual-rate``) and budget; only
-the loss differs. Writes ``table.md`` and ``results.json`` into ``--out``.
+held-out ``test`` scenarios (mean tracking, chattering, total cost; paper = 1) and by fresh
+gradient attacks in the same set (worst ITAE over ``--seeds``, other seeds than the min-max pool's
+and the validation attack's). Every run has the same tuning cost (``--w-chatter``,
+``--chatter-cap``, ``--dual-rate``); only the loss differs. Writes ``table.md`` and
+``results.json`` into ``--out``.
 
-    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax] [--x0 rest] [--quick]
+    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax] [--x0 rest]
+        [--cold] [--quick]
+
+By default the robust runs are robust fine-tuning: they start from the nominal run's best gains
+(``--robust-steps`` more steps at ``--robust-lr``) and keep the checkpoint of the lowest worst
+case of a validation attack (``robust.select = "attack"``) among those whose validation
+chattering is at most ``--select-cap`` (the paper's = 1) and whose validation cost is at most
+``--slack`` times the nominal gains'; the nominal gains continued the same steps with the
+nominal selection (``nominal-continued``) show what the extra steps alone give. ``--cold``: every
+run from the paper gains with ``--steps`` steps, the checkpoint chosen on the validation cost.
 
 ``--x0 rest`` (default) starts every rollout (training, validation, held-out, pool and fresh
 attack) at rest on the reference, the helix's start, so that every cost measures the response to
@@ -29,8 +39,8 @@ X0 = {"rest": "[1,0,0,1,0,0.5,0,0,0,0,0,0]", "paper": None}
 preset's own."""
 
 
-def small(tc: dict, args) -> dict:
-    tc = compare_size(tc, args.steps, args.batch, args.quick, args.horizon)
+def small(tc: dict, args, steps: int | None = None) -> dict:
+    tc = compare_size(tc, steps or args.steps, args.batch, args.quick, args.horizon)
     tc["cost"].update(w_chatter=args.w_chatter, chatter_cap=args.chatter_cap, dual_rate=args.dual_rate)
     tc["baseline"]["method"] = "none"
     tc["robust"] = {
@@ -77,8 +87,22 @@ def main(argv=None):
     ap.add_argument(
         "--attack-cost", default="itae", help="robust.attack_cost (minmax): 'tuning' or a cost name"
     )
+    ap.add_argument("--cold", action="store_true", help="robust runs from the paper gains, nominal selection")
+    ap.add_argument("--robust-steps", type=int, default=30, help="steps of the robust fine-tuning")
+    ap.add_argument("--robust-lr", type=float, default=0.03, help="optim.lr of the robust fine-tuning")
+    ap.add_argument(
+        "--select-cap", type=float, default=1.0, help="validation chattering cap of the selection"
+    )
+    ap.add_argument("--slack", type=float, default=1.1, help="robust.slack of the selection")
+    ap.add_argument("--val-starts", type=int, default=64, help="robust.val_starts")
+    ap.add_argument("--val-iters", type=int, default=4, help="robust.val_iters")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[12345, 23456], help="fresh attacks' seeds")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
+    if args.quick:  # a smoke size: tiny attacks
+        args.starts, args.iters, args.val_starts, args.val_iters, args.seeds = 4, 1, 2, 1, args.seeds[:1]
+    if not args.cold and args.modes[0] != "none":
+        ap.error("robust fine-tuning starts from the nominal run: --modes must begin with none (or --cold)")
 
     jax = start_jax()
 
@@ -93,20 +117,35 @@ def main(argv=None):
     out = Path(args.out)
     dset = Z.load_set(str(HERE / "robust_set.toml"))
     gains, runs, wall = {}, {}, {}
-    for mode in args.modes:
-        tc = small(load("default.toml"), args)
+    plan = [(m, m) for m in args.modes]
+    if not args.cold:
+        plan = [("none", "none")] + [(m, f"{m}-fine") for m in args.modes if m != "none"]
+        plan.append(("none", "continued"))
+    start = None
+    for mode, label in plan:
+        fine = not args.cold and label != "none"
+        tc = small(load("default.toml"), args, args.robust_steps if fine else None)
         tc["robust"]["mode"] = mode
+        if fine:
+            tc["optim"]["lr"] = args.robust_lr
+            if label != "continued":
+                tc["cost"]["chatter_cap"] = max(tc["cost"]["chatter_cap"], args.select_cap)
+                tc["robust"].update(
+                    select="attack", slack=args.slack, val_starts=args.val_starts, val_iters=args.val_iters
+                )
         tc = validate(tc)
         run = Run(tc, jax.devices(), log=lambda s: None)
-        res = train(run, out / mode)
+        res = train(run, out / label, u_start=start if fine else None)
+        if label == "none":
+            start = res["u"]
         gains["paper"] = run.u0
-        gains[{"none": "nominal-tuned"}.get(mode, f"{mode}-tuned")] = res["u"]
-        runs[mode] = run
-        wall[mode] = res["history"][-1]["wall_s"]
-        print(
-            f"{mode}: best step {res['step']}, val {res['val']['total']:.3f}, {wall[mode]:.0f} s", flush=True
-        )
-    run = runs[args.modes[0]]
+        name = {"none": "nominal-tuned", "continued": "nominal-continued"}.get(label, f"{label}-tuned")
+        gains[name] = res["u"]
+        runs[label] = run
+        wall[label] = res["history"][-1]["wall_s"]
+        best = f"best step {res['step']}, val {res['val']['total']:.3f}"
+        print(f"{label}: {best}, {wall[label]:.0f} s", flush=True)
+    run = runs[plan[0][1]]
     tc = run.tc
     n_test, T = tc["scenarios"]["test"], tc["eval"]["T"]
     cfg_eval = run.cfg(T)
@@ -116,7 +155,10 @@ def main(argv=None):
     for name, u in gains.items():
         test = run.cost_of(u, "test", n_test, T)
         ctx.cfg = R.apply(cfg_eval, run.params, u)
-        worst, _ = A.gradient_attack(ctx, args.iters * starts, seed=12345, keep=1)
+        worst = max(
+            float(A.gradient_attack(ctx, args.iters * starts, seed=seed, keep=1)[0].values[0])
+            for seed in args.seeds
+        )
         rows.append(
             {
                 "gains": name,
@@ -124,7 +166,7 @@ def main(argv=None):
                 "heldout_tracking": test["tracking"],
                 "heldout_chatter": test["chatter"],
                 "heldout_failures": test["failures"],
-                "attack_worst_itae": float(worst.values[0]),
+                "attack_worst_itae": worst,
             }
         )
         print(rows[-1], flush=True)
@@ -137,11 +179,20 @@ def main(argv=None):
         f"{r['alpha']:g}; minmax pool {r['pool']} refreshed every {r['every']} steps by "
         f"{r['attack_steps']} iterations on '{r['attack_cost']}', weight {r['weight']:g}. Tuning seconds: "
         + ", ".join(f"{m} {w:.0f}" for m, w in wall.items())
-        + ".",
+        + "."
+        + (
+            ""
+            if args.cold
+            else f" Robust fine-tuning: {args.robust_steps} steps at lr {args.robust_lr:g} from the "
+            "nominal run's best gains; checkpoint of the lowest worst case of a validation attack "
+            f"({args.val_starts} starts x {args.val_iters} iterations) with validation chattering <= "
+            f"{args.select_cap:g} and validation cost <= {args.slack:g} x the nominal gains'; "
+            "nominal-continued: the nominal gains continued as long, nominal selection."
+        ),
         "",
         f"Held-out: {n_test} `test` scenarios of '{tc['scenarios']['family']}', {T:g} s, exact controller "
         "(paper = 1). Fresh attack: projected gradient ascent on the ITAE in tuning/robust_set.toml, "
-        f"{starts} starts x {args.iters} iterations, seed 12345.",
+        f"{starts} starts x {args.iters} iterations, the worst over seeds {', '.join(map(str, args.seeds))}.",
         "",
         "| gains | held-out cost | held-out tracking | held-out chattering | diverged "
         "| fresh-attack worst ITAE | worst / nominal-tuned | held-out cost / nominal-tuned "

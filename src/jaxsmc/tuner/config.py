@@ -13,7 +13,11 @@ the CVaR at level ``alpha`` of each minibatch's scenario costs, or ``"minmax"`` 
 pool of ``pool`` scenarios of the disturbance set ``set`` (a TOML file of :mod:`jaxsmc.robust.sets`,
 ``""``: its defaults) that an ``attack_steps``-step attack refreshes every ``every`` steps, with
 ``weight`` and the minibatch's with ``1 - weight``; ``attack_cost``: what the attack maximises,
-``"tuning"`` the tuning cost or a cost of :mod:`jaxsmc.robust.costs`; :mod:`jaxsmc.tuner.robust`). A run that
+``"tuning"`` the tuning cost or a cost of :mod:`jaxsmc.robust.costs`; ``select``: which validated
+gains are the best, ``"val"`` those of the lowest validation cost, ``"attack"`` those of the lowest
+worst case that a validation attack of ``val_starts`` starts x ``val_iters`` iterations on
+``attack_cost`` finds, among those whose validation cost is at most ``slack`` times the starting
+gains' (0: no limit); :mod:`jaxsmc.tuner.robust`). A run that
 cannot go on raises :class:`TuningError`.
 """
 
@@ -72,6 +76,10 @@ SCHEMA = {
         "weight": 0.5,
         "set": "",
         "attack_cost": "tuning",
+        "select": "val",
+        "slack": 1.1,
+        "val_starts": 64,
+        "val_iters": 4,
     },
 }
 
@@ -190,7 +198,14 @@ def validate(raw: dict) -> dict:
         raise ConfigError(
             f"robust.attack_cost: expected 'tuning' or one of {', '.join(COSTS)}, got {r['attack_cost']!r}"
         )
-    if r["mode"] == "minmax":
+    if r["select"] not in ("val", "attack"):
+        raise ConfigError(f"robust.select: expected 'val' or 'attack', got {r['select']!r}")
+    _num("robust.slack", r["slack"], 0.0)
+    if 0 < r["slack"] < 1:
+        raise ConfigError(f"robust.slack: 0 (off) or a factor of at least 1, got {r['slack']:g}")
+    _num("robust.val_starts", r["val_starts"], 1, integer=True)
+    _num("robust.val_iters", r["val_iters"], 1, integer=True)
+    if r["mode"] == "minmax" or r["select"] == "attack":
         from ..robust.sets import load_set
 
         load_set(r["set"] or None)

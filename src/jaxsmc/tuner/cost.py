@@ -147,10 +147,19 @@ def normalizers(m: Metrics, tc: dict, train: bool = False) -> dict:
     }
 
 
-def better(v: dict, best: dict | None, cap: float = 0.0) -> bool:
+def better(v: dict, best: dict | None, cap: float = 0.0, limit: float | None = None) -> bool:
     """Validation order: fewer diverged scenarios first, then (with a chattering cap) the smaller
-    excess of chattering over the cap, then the lower total cost."""
-    key = lambda r: (r["failures"], max(0.0, r["chatter"] - cap) if cap else 0.0, r["total"])  # noqa: E731
+    excess of chattering over the cap, then the lower total cost. With ``limit`` (the robust
+    selection, ``robust.select = "attack"``; ``v`` then has ``worst``, the validation attack's worst
+    cost): after the chattering, the smaller excess of the total cost over ``limit``, then the lower
+    worst case."""
+
+    def key(r):
+        chatter = max(0.0, r["chatter"] - cap) if cap else 0.0
+        if limit is None:
+            return (r["failures"], chatter, r["total"])
+        return (r["failures"], chatter, max(0.0, r["total"] - limit), r["worst"])
+
     return best is None or key(v) < key(best)
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -29,6 +30,7 @@ from ..io import atomic_write, write_npz
 from . import reparam as R
 from .config import TuningError
 from .cost import better, dual_step
+from .robust import val_worst
 from .run import Run
 
 TERMS = ("tracking", "position", "attitude", "chatter", "effort", "adapt", "safety")
@@ -45,6 +47,7 @@ HISTORY = [
     "val_tracking",
     "val_chatter",
     "val_failures",
+    "val_worst",
     "rolled_back",
     "wall_s",
 ]
@@ -116,19 +119,21 @@ def train_step(state: TrainState, batch: Gradient, opt) -> tuple[TrainState, dic
         "val_tracking": None,
         "val_chatter": None,
         "val_failures": None,
+        "val_worst": None,
         "rolled_back": 0,
     }
     return state._replace(step=state.step + 1, u=u, opt_state=opt_state), row
 
 
 def after_validation(
-    state: TrainState, v: dict, row: dict, tc: dict, dtypes: dict
+    state: TrainState, v: dict, row: dict, tc: dict, dtypes: dict, limit: float | None = None
 ) -> tuple[TrainState, dict]:
-    """The state and row after the validation ``v`` (:meth:`Run.cost_of`) of ``state.u``: the
-    chattering multiplier takes its :func:`dual_step`; gains better than the best
-    (:func:`better`) become the best; otherwise, with ``optim.rollback``, more diverged scenarios
-    than the best or a cost above ``rollback`` times the best's restore the best gains (cast to
-    ``dtypes``), zero Adam's moments and halve the step size. Pure."""
+    """The state and row after the validation ``v`` (:meth:`Run.cost_of`, with ``worst`` under
+    ``robust.select = "attack"``) of ``state.u``: the chattering multiplier takes its
+    :func:`dual_step`; gains better than the best (:func:`better`, with the validation cost
+    ``limit`` of the robust selection) become the best; otherwise, with ``optim.rollback``, more
+    diverged scenarios than the best or a cost above ``rollback`` times the best's restore the
+    best gains (cast to ``dtypes``), zero Adam's moments and halve the step size. Pure."""
     o = tc["optim"]
     row = {
         **row,
@@ -136,10 +141,11 @@ def after_validation(
         "val_tracking": v["tracking"],
         "val_chatter": v["chatter"],
         "val_failures": v["failures"],
+        "val_worst": v.get("worst"),
     }
     state = state._replace(w_chatter=dual_step(state.w_chatter, v["chatter"], tc))
     best = state.best
-    if better(v, best["val"], tc["cost"]["chatter_cap"]):
+    if better(v, best["val"], tc["cost"]["chatter_cap"], limit):
         return state._replace(best={"step": state.step, "val": v, "u": _lists(state.u)}), row
     if o["rollback"] and (
         v["failures"] > best["val"]["failures"] or v["total"] > o["rollback"] * best["val"]["total"]
@@ -177,14 +183,20 @@ def _arrays(u: dict, dtypes: dict) -> dict:
     return {k: jnp.asarray(np.asarray(a), dtypes[k]) for k, a in u.items()}
 
 
-def train(run: Run, out: Path, resume: bool = False, progress: Callable | None = None) -> dict:
+def train(
+    run: Run, out: Path, resume: bool = False, progress: Callable | None = None, u_start: dict | None = None
+) -> dict:
     """Run (or continue) the gradient-based tuning; returns the state of the best-on-validation
     gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``.
+    ``u_start``: the parameters the optimiser starts from (default ``run.u0``, the base config's
+    gains; the costs stay normalised by the base gains either way), to continue from tuned gains.
 
     The starting gains are validated first and every ``val_every`` steps the tuned ones (exact
     controller); the best gains, the starting ones included (so the result is never worse on
     validation than the start), are those with the fewest diverged validation scenarios, then
-    (with ``cost.chatter_cap``) the least chattering above the cap, then the lowest cost. A
+    (with ``cost.chatter_cap``) the least chattering above the cap, then the lowest cost (with
+    ``robust.select = "attack"``: then the least cost above ``robust.slack`` times the starting
+    gains', then the lowest worst case of the validation attack, :func:`val_worst`). A
     validation with more diverged scenarios than the best, or a cost above ``optim.rollback``
     times the best, rolls the gains back to the best, zeroes Adam's moments and halves the step
     size from then on (short training rollouts cannot see every failure that a long validation
@@ -192,8 +204,9 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     tc, params = run.tc, run.params
     o = tc["optim"]
     opt = make_optimizer(tc)
-    dtypes = {k: a.dtype for k, a in run.u0.items()}
-    state = init_state(opt, run.u0, tc["cost"]["w_chatter"])
+    u0 = run.u0 if u_start is None else {k: jnp.asarray(u_start[k], a.dtype) for k, a in run.u0.items()}
+    dtypes = {k: a.dtype for k, a in u0.items()}
+    state = init_state(opt, u0, tc["cost"]["w_chatter"])
     ck = out / "checkpoint.npz"
     if resume and ck.exists():
         state = _restore(ck, state)
@@ -201,17 +214,27 @@ def train(run: Run, out: Path, resume: bool = False, progress: Callable | None =
     t0 = time.perf_counter() - (state.history[-1]["wall_s"] if state.history else 0.0)
     n_val = tc["scenarios"]["val"]
     T_eval = tc["eval"]["T"]
-    if state.best is None:  # the starting gains are the first candidate: the result is never worse
-        state = state._replace(
-            best={"step": 0, "val": run.cost_of(run.u0, "val", n_val, T_eval), "u": _lists(run.u0)}
-        )
+    on_attack = tc["robust"]["select"] == "attack"
+
+    def validate(u):
+        v = run.cost_of(u, "val", n_val, T_eval)
+        return {**v, "worst": val_worst(run, u)} if on_attack else v
+
+    limit = None
+    if state.best is None or on_attack:  # the starting gains are the first candidate
+        v0 = validate(u0)
+        if state.best is None:
+            state = state._replace(best={"step": 0, "val": v0, "u": _lists(u0)})
+        if on_attack:
+            slack = tc["robust"]["slack"]
+            limit = slack * v0["total"] if slack else math.inf
     while state.step < o["steps"]:
         loss, terms, g = run.value_and_grad(state.u, state.step, state.w_chatter)
         state, row = train_step(state, Gradient(run.horizon(state.step), loss, terms, g), opt)
         step = state.step
         if step % o["val_every"] == 0 or step == o["steps"]:
-            v = run.cost_of(state.u, "val", n_val, T_eval)
-            state, row = after_validation(state, v, row, tc, dtypes)
+            v = validate(state.u)
+            state, row = after_validation(state, v, row, tc, dtypes, limit)
             if row["rolled_back"]:
                 best = state.best
                 run.log(

@@ -22,6 +22,15 @@ gains, started from the previous pool (the first from sampled points). The loss,
 whatever the attack maximised, is :math:`(1-w)` times the minibatch's mean cost plus
 :math:`w` = ``robust.weight`` times the pool's mean cost (the pool alone, :math:`w = 1`, is the
 pure min-max; the minibatch keeps the nominal performance in view).
+
+**Selection on an attack** (``robust.select = "attack"``, any mode). Every validation also
+attacks the validated gains (:func:`val_worst`: ``robust.val_starts`` starts, the same ones at
+every validation, x ``robust.val_iters`` projected-gradient iterations on ``robust.attack_cost``
+at the evaluation horizon, exact controller), and the best gains are those of the lowest worst case
+among those with no more diverged validation scenarios, chattering within ``cost.chatter_cap``
+and a validation cost at most ``robust.slack`` times the starting gains'
+(:func:`jaxsmc.tuner.cost.better`): the checkpoint is chosen on what a robust run is for, not on
+the nominal validation cost.
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ from ..robust import attack as A
 from ..robust import costs as C
 from ..robust import sets as Z
 from . import reparam as R
+from .cost import make_cost
 
 
 def cvar_cost(cost, alpha: float):
@@ -109,6 +119,33 @@ def _attack_cost(run, T):
         return C.get(name)
     cost = run.train_cost(T)
     return lambda m, scale: cost(m)[0]
+
+
+def val_worst(run, u) -> float:
+    """The worst ``robust.attack_cost`` that the validation attack finds at the gains ``u``
+    (module docstring); its starts have a seed of their own, fixed for the run."""
+    r, tc = run.tc["robust"], run.tc
+    T = tc["eval"]["T"]
+    if "val_attack" not in run._evals:
+        cfg = run.cfg(T)
+        norm = run.norm("val", tc["scenarios"]["val"], T)
+        if r["attack_cost"] == "tuning":
+            cost = make_cost(tc, norm)
+            fn = lambda m, scale: cost(m)[0]  # noqa: E731
+        else:
+            fn = C.get(r["attack_cost"])
+        scale = {"tv0": [float(v) for v in norm["chatter"]], "T": T}
+        dset = Z.load_set(r["set"] or None)
+        run._evals["val_attack"] = A.Context(cfg, dset, fn, scale, run.devices, run.pad(r["val_starts"]))
+    ctx = run._evals["val_attack"]
+    ctx.cfg = R.apply(run.cfg(T), run.params, u)
+    seed = VAL_ATTACK_SEED + tc["scenarios"]["seed"]
+    worst, _ = A.gradient_attack(ctx, r["val_iters"] * ctx.starts, seed=seed, keep=1)
+    return float(worst.values[0])
+
+
+VAL_ATTACK_SEED = 9001
+"""The validation attack's seed, offset by ``scenarios.seed`` (the pool's starts use another key)."""
 
 
 def _attack_scale(run, T) -> dict:
