@@ -12,10 +12,11 @@ and the validation attack's). Every run has the same tuning cost (``--w-chatter`
 By default the robust runs are robust fine-tuning: they start from the nominal run's best gains
 (``--robust-steps`` more steps at ``--robust-lr``) and keep the checkpoint of the lowest worst
 case of a validation attack (``robust.select = "attack"``) among those whose validation
-chattering is at most ``--select-cap`` (the paper's = 1) and whose validation cost is at most
-``--slack`` times the nominal gains'; the nominal gains continued the same steps with the
-nominal selection (``nominal-continued``) show what the extra steps alone give. ``--cold``: every
-run from the paper gains with ``--steps`` steps, the checkpoint chosen on the validation cost.
+chattering is at most ``--select-cap`` (paper = 1; 0.95 leaves a margin for the held-out
+scenarios) and whose validation cost is at most ``--slack`` times the nominal gains'; the
+nominal gains continued the same steps with the nominal selection (``nominal-continued``) show
+what the extra steps alone give. ``--cold``: every run from the paper gains with ``--steps``
+steps, the checkpoint chosen on the validation cost.
 
 ``--x0 rest`` (default) starts every rollout (training, validation, held-out, pool and fresh
 attack) at rest on the reference, the helix's start, so that every cost measures the response to
@@ -43,6 +44,7 @@ def small(tc: dict, args, steps: int | None = None) -> dict:
     tc = compare_size(tc, steps or args.steps, args.batch, args.quick, args.horizon)
     tc["cost"].update(w_chatter=args.w_chatter, chatter_cap=args.chatter_cap, dual_rate=args.dual_rate)
     tc["baseline"]["method"] = "none"
+    tc["scenarios"]["seed"] = args.seed
     tc["robust"] = {
         "alpha": args.alpha,
         "every": args.every,
@@ -89,14 +91,18 @@ def main(argv=None):
     )
     ap.add_argument("--cold", action="store_true", help="robust runs from the paper gains, nominal selection")
     ap.add_argument("--robust-steps", type=int, default=30, help="steps of the robust fine-tuning")
-    ap.add_argument("--robust-lr", type=float, default=0.03, help="optim.lr of the robust fine-tuning")
+    ap.add_argument("--robust-lr", type=float, default=0.015, help="optim.lr of the robust fine-tuning")
     ap.add_argument(
-        "--select-cap", type=float, default=1.0, help="validation chattering cap of the selection"
+        "--robust-val-every", type=int, default=2, help="optim.val_every of the robust fine-tuning"
+    )
+    ap.add_argument(
+        "--select-cap", type=float, default=0.95, help="validation chattering cap of the selection"
     )
     ap.add_argument("--slack", type=float, default=1.1, help="robust.slack of the selection")
     ap.add_argument("--val-starts", type=int, default=64, help="robust.val_starts")
     ap.add_argument("--val-iters", type=int, default=4, help="robust.val_iters")
     ap.add_argument("--seeds", type=int, nargs="+", default=[12345, 23456], help="fresh attacks' seeds")
+    ap.add_argument("--seed", type=int, default=0, help="scenarios.seed of every run")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     if args.quick:  # a smoke size: tiny attacks
@@ -127,7 +133,7 @@ def main(argv=None):
         tc = small(load("default.toml"), args, args.robust_steps if fine else None)
         tc["robust"]["mode"] = mode
         if fine:
-            tc["optim"]["lr"] = args.robust_lr
+            tc["optim"].update(lr=args.robust_lr, val_every=args.robust_val_every)
             if label != "continued":
                 tc["cost"]["chatter_cap"] = max(tc["cost"]["chatter_cap"], args.select_cap)
                 tc["robust"].update(
@@ -173,7 +179,8 @@ def main(argv=None):
     nom = next((r for r in rows if r["gains"] == "nominal-tuned"), None)
     r = tc["robust"]
     lines = [
-        f"Setting: --x0 {args.x0}, {tc['optim']['steps']} steps of {tc['scenarios']['batch']} scenarios at "
+        f"Setting: --x0 {args.x0}, seed {args.seed}, {tc['optim']['steps']} steps of "
+        f"{tc['scenarios']['batch']} scenarios at "
         f"{tc['optim']['horizons'][0][1]:g} s, cost.w_chatter {tc['cost']['w_chatter']:g}, "
         f"chatter_cap {tc['cost']['chatter_cap']:g}, dual_rate {tc['cost']['dual_rate']:g}; cvar alpha "
         f"{r['alpha']:g}; minmax pool {r['pool']} refreshed every {r['every']} steps by "
@@ -184,7 +191,8 @@ def main(argv=None):
             ""
             if args.cold
             else f" Robust fine-tuning: {args.robust_steps} steps at lr {args.robust_lr:g} from the "
-            "nominal run's best gains; checkpoint of the lowest worst case of a validation attack "
+            f"nominal run's best gains, validated every {args.robust_val_every} steps; checkpoint "
+            "of the lowest worst case of a validation attack "
             f"({args.val_starts} starts x {args.val_iters} iterations) with validation chattering <= "
             f"{args.select_cap:g} and validation cost <= {args.slack:g} x the nominal gains'; "
             "nominal-continued: the nominal gains continued as long, nominal selection."
