@@ -93,6 +93,12 @@ def main(argv=None):
     ap.add_argument("--robust-steps", type=int, default=30, help="steps of the robust fine-tuning")
     ap.add_argument("--robust-lr", type=float, default=0.015, help="optim.lr of the robust fine-tuning")
     ap.add_argument(
+        "--robust-w-chatter",
+        type=float,
+        default=0.0,
+        help="cost.w_chatter of the robust fine-tuning (0: --w-chatter)",
+    )
+    ap.add_argument(
         "--robust-val-every", type=int, default=2, help="optim.val_every of the robust fine-tuning"
     )
     ap.add_argument(
@@ -134,6 +140,8 @@ def main(argv=None):
         tc["robust"]["mode"] = mode
         if fine:
             tc["optim"].update(lr=args.robust_lr, val_every=args.robust_val_every)
+            if args.robust_w_chatter:
+                tc["cost"]["w_chatter"] = args.robust_w_chatter
             if label != "continued":
                 tc["cost"]["chatter_cap"] = max(tc["cost"]["chatter_cap"], args.select_cap)
                 tc["robust"].update(
@@ -191,7 +199,9 @@ def main(argv=None):
             ""
             if args.cold
             else f" Robust fine-tuning: {args.robust_steps} steps at lr {args.robust_lr:g} from the "
-            f"nominal run's best gains, validated every {args.robust_val_every} steps; checkpoint "
+            f"nominal run's best gains, validated every {args.robust_val_every} steps"
+            + (f", cost.w_chatter {args.robust_w_chatter:g}" if args.robust_w_chatter else "")
+            + "; checkpoint "
             "of the lowest worst case of a validation attack "
             f"({args.val_starts} starts x {args.val_iters} iterations) with validation chattering <= "
             f"{args.select_cap:g} and validation cost <= {args.slack:g} x the nominal gains'; "
