@@ -114,11 +114,24 @@ def _attack_cost(run, T):
     """What the pool's attack maximises at horizon ``T`` (``robust.attack_cost``): the tuning cost,
     or a cost of :mod:`jaxsmc.robust.costs` (its chattering relative to the paper gains' on the
     training split)."""
+    return _named_cost(run, run.train_cost(T))
+
+
+def _named_cost(run, tuning_cost):
+    """``robust.attack_cost`` as an attack cost: ``tuning_cost``'s total, or the named cost."""
     name = run.tc["robust"]["attack_cost"]
     if name != "tuning":
         return C.get(name)
-    cost = run.train_cost(T)
-    return lambda m, scale: cost(m)[0]
+    return lambda m, scale: tuning_cost(m)[0]
+
+
+def _scale(norm: dict, T) -> dict:
+    """The attack cost's scale: the paper gains' chattering index of ``norm`` and the horizon."""
+    return {"tv0": [float(v) for v in norm["chatter"]], "T": T}
+
+
+VAL_ATTACK_SEED = 9001
+"""The validation attack's seed, offset by ``scenarios.seed`` (the pool's starts use another key)."""
 
 
 def val_worst(run, u) -> float:
@@ -127,16 +140,11 @@ def val_worst(run, u) -> float:
     r, tc = run.tc["robust"], run.tc
     T = tc["eval"]["T"]
     if "val_attack" not in run._evals:
-        cfg = run.cfg(T)
         norm = run.norm("val", tc["scenarios"]["val"], T)
-        if r["attack_cost"] == "tuning":
-            cost = make_cost(tc, norm)
-            fn = lambda m, scale: cost(m)[0]  # noqa: E731
-        else:
-            fn = C.get(r["attack_cost"])
-        scale = {"tv0": [float(v) for v in norm["chatter"]], "T": T}
-        dset = Z.load_set(r["set"] or None)
-        run._evals["val_attack"] = A.Context(cfg, dset, fn, scale, run.devices, run.pad(r["val_starts"]))
+        fn, dset = _named_cost(run, make_cost(tc, norm)), Z.load_set(r["set"] or None)
+        run._evals["val_attack"] = A.Context(
+            run.cfg(T), dset, fn, _scale(norm, T), run.devices, run.pad(r["val_starts"])
+        )
     ctx = run._evals["val_attack"]
     ctx.cfg = R.apply(run.cfg(T), run.params, u)
     seed = VAL_ATTACK_SEED + tc["scenarios"]["seed"]
@@ -144,13 +152,8 @@ def val_worst(run, u) -> float:
     return float(worst.values[0])
 
 
-VAL_ATTACK_SEED = 9001
-"""The validation attack's seed, offset by ``scenarios.seed`` (the pool's starts use another key)."""
-
-
 def _attack_scale(run, T) -> dict:
-    norm = run.norm("train", run.pad(run.tc["scenarios"]["batch"]), T, train=True)
-    return {"tv0": [float(v) for v in norm["chatter"]], "T": T}
+    return _scale(run.norm("train", run.pad(run.tc["scenarios"]["batch"]), T, train=True), T)
 
 
 def refresh(run, u, step) -> Pool:
