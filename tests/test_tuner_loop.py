@@ -173,6 +173,26 @@ def test_the_starting_gains_are_kept_when_tuning_only_makes_them_worse(tmp_path)
         np.testing.assert_array_equal(np.asarray(out["u"][k]), np.asarray(run.u0[k]))
 
 
+def test_u_start_sets_the_start_and_fills_untuned_gains_from_the_base(tmp_path):
+    """A start that holds only some of the run's parameters (fine-tuning with one more gain): the
+    others start at the base config's values; a start with a parameter the run does not tune is
+    refused, since its tuned value would be lost."""
+    tc = tiny(optim={"steps": 2, "val_every": 2, "rollback": 0.0})
+    run = Run(tc, jax.devices()[:2])
+    scripted = iter([(0, 1.0), (0, 2.0)])  # the start is never beaten: the result is the start
+    run.cost_of = lambda u, split, n, T: dict(
+        zip(("failures", "total"), next(scripted)), tracking=1.0, chatter=1.0
+    )
+    first, *rest = run.u0
+    start = {first: run.u0[first] + 0.25}
+    out = L.train(run, tmp_path / "a", u_start=start)
+    np.testing.assert_array_equal(np.asarray(out["u"][first]), np.asarray(start[first]))
+    for k in rest:
+        np.testing.assert_array_equal(np.asarray(out["u"][k]), np.asarray(run.u0[k]))
+    with pytest.raises(ValueError, match="u_start: nosuch not among"):
+        L.train(run, tmp_path / "b", u_start={**start, "nosuch": jnp.zeros(6)})
+
+
 def test_chattering_multiplier_follows_validation_and_is_traced(tmp_path):
     """Validation chattering above the cap raises the weight of the next steps' gradient by
     dual_step, with no recompilation; the checkpoint holds the multiplier."""

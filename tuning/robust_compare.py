@@ -99,6 +99,18 @@ def main(argv=None):
         help="cost.w_chatter of the robust fine-tuning (0: --w-chatter)",
     )
     ap.add_argument(
+        "--robust-params",
+        nargs="+",
+        default=[],
+        help="gains tuned in the fine-tuning (and nominal-continued) beside tune.params, e.g. mu",
+    )
+    ap.add_argument(
+        "--robust-dual-rate",
+        type=float,
+        default=0.0,
+        help="cost.dual_rate of the robust fine-tuning against --select-cap (0: a fixed weight)",
+    )
+    ap.add_argument(
         "--robust-val-every", type=int, default=2, help="optim.val_every of the robust fine-tuning"
     )
     ap.add_argument(
@@ -128,7 +140,7 @@ def main(argv=None):
 
     out = Path(args.out)
     dset = Z.load_set(str(HERE / "robust_set.toml"))
-    gains, runs, wall = {}, {}, {}
+    gains, runs, wall, owner = {}, {}, {}, {}
     plan = [(m, m) for m in args.modes]
     if not args.cold:
         plan = [("none", "none")] + [(m, f"{m}-fine") for m in args.modes if m != "none"]
@@ -140,10 +152,13 @@ def main(argv=None):
         tc["robust"]["mode"] = mode
         if fine:
             tc["optim"].update(lr=args.robust_lr, val_every=args.robust_val_every)
+            tc["tune"]["params"] = [*tc["tune"]["params"], *args.robust_params]
             if args.robust_w_chatter:
                 tc["cost"]["w_chatter"] = args.robust_w_chatter
             if label != "continued":
                 tc["cost"]["chatter_cap"] = max(tc["cost"]["chatter_cap"], args.select_cap)
+                if args.robust_dual_rate:  # the chattering weight as the cap's multiplier
+                    tc["cost"]["dual_rate"] = args.robust_dual_rate
                 tc["robust"].update(
                     select="attack", slack=args.slack, val_starts=args.val_starts, val_iters=args.val_iters
                 )
@@ -152,9 +167,11 @@ def main(argv=None):
         res = train(run, out / label, u_start=start if fine else None)
         if label == "none":
             start = res["u"]
-        gains["paper"] = run.u0
+        gains.setdefault("paper", run.u0)
+        owner.setdefault("paper", run)
         name = {"none": "nominal-tuned", "continued": "nominal-continued"}.get(label, f"{label}-tuned")
         gains[name] = res["u"]
+        owner[name] = run  # its tune.params say which gains res["u"] holds
         runs[label] = run
         wall[label] = res["history"][-1]["wall_s"]
         best = f"best step {res['step']}, val {res['val']['total']:.3f}"
@@ -167,8 +184,8 @@ def main(argv=None):
     ctx = A.Context(cfg_eval, dset, "itae", nominal_scale(cfg_eval), run.devices, starts)
     rows = []
     for name, u in gains.items():
-        test = run.cost_of(u, "test", n_test, T)
-        ctx.cfg = R.apply(cfg_eval, run.params, u)
+        test = owner[name].cost_of(u, "test", n_test, T)
+        ctx.cfg = R.apply(cfg_eval, owner[name].params, u)
         worst = max(
             float(A.gradient_attack(ctx, args.iters * starts, seed=seed, keep=1)[0].values[0])
             for seed in args.seeds
@@ -201,6 +218,8 @@ def main(argv=None):
             else f" Robust fine-tuning: {args.robust_steps} steps at lr {args.robust_lr:g} from the "
             f"nominal run's best gains, validated every {args.robust_val_every} steps"
             + (f", cost.w_chatter {args.robust_w_chatter:g}" if args.robust_w_chatter else "")
+            + (f", cost.dual_rate {args.robust_dual_rate:g}" if args.robust_dual_rate else "")
+            + (f", also tuning {', '.join(args.robust_params)}" if args.robust_params else "")
             + "; checkpoint "
             "of the lowest worst case of a validation attack "
             f"({args.val_starts} starts x {args.val_iters} iterations) with validation chattering <= "

@@ -189,7 +189,8 @@ def train(
     """Run (or continue) the gradient-based tuning; returns the state of the best-on-validation
     gains. Writes ``history.csv``, ``checkpoint.npz`` and ``gains_history.npz`` in ``out``.
     ``u_start``: the parameters the optimiser starts from (default ``run.u0``, the base config's
-    gains; the costs stay normalised by the base gains either way), to continue from tuned gains.
+    gains; the costs stay normalised by the base gains either way), to continue from tuned gains;
+    a tuned parameter it does not hold starts at the base config's value.
 
     The starting gains are validated first and every ``val_every`` steps the tuned ones (exact
     controller); the best gains, the starting ones included (so the result is never worse on
@@ -204,7 +205,11 @@ def train(
     tc, params = run.tc, run.params
     o = tc["optim"]
     opt = make_optimizer(tc)
-    u0 = run.u0 if u_start is None else {k: jnp.asarray(u_start[k], a.dtype) for k, a in run.u0.items()}
+    extra = sorted(set(u_start or {}) - set(run.u0))
+    if extra:  # their tuned values would be lost: the run would use the base config's
+        raise ValueError(f"u_start: {', '.join(extra)} not among this run's tune.params")
+    start = run.u0 if u_start is None else u_start
+    u0 = {k: jnp.asarray(start.get(k, a), a.dtype) for k, a in run.u0.items()}
     dtypes = {k: a.dtype for k, a in u0.items()}
     state = init_state(opt, u0, tc["cost"]["w_chatter"])
     ck = out / "checkpoint.npz"
