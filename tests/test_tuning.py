@@ -241,6 +241,35 @@ def test_tuning_scripts_run_at_smoke_size(script, tmp_path):
         assert (tmp_path / "runs/pareto_chattering/pareto.png").exists()
 
 
+@pytest.mark.slow
+def test_chatter_gradient_script_prints_its_table(tmp_path):
+    """tuning/chatter_gradient.py at smoke size from the paper gains (a checkpoint of run.u0):
+    one row per step length, the predicted change -h |g_c| < 0, every measured change finite;
+    a checkpoint without the tuned parameters is refused by name."""
+    sys.path.insert(0, str(Path(__file__).parents[1] / "tuning"))
+    import robust_compare
+    from _common import load
+
+    from jaxsmc.tuner.config import validate
+    from jaxsmc.tuner.run import Run
+
+    args = robust_compare.parser().parse_args(["--quick"])
+    run = Run(validate(robust_compare.small(load("default.toml"), args)), jax.devices(), log=lambda s: None)
+    ck = tmp_path / "checkpoint.npz"
+    np.savez(ck, **{f"u.{k}": np.asarray(v) for k, v in run.u0.items()})
+    script = Path(__file__).parents[1] / "tuning" / "chatter_gradient.py"
+    cmd = [sys.executable, str(script), str(ck), "--quick"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = [line.split("|")[1:-1] for line in p.stdout.splitlines() if line.startswith("| 0")]
+    assert len(rows) == 4
+    for _h, pred, *measured in rows:
+        assert float(pred) < 0 and all(np.isfinite(float(m)) for m in measured)
+    np.savez(ck, other=np.zeros(1))
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode != 0 and "no u.lam1" in p.stderr
+
+
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "jaxsmc.cli", *args], capture_output=True, text=True)
 

@@ -59,7 +59,8 @@ def small(tc: dict, args, steps: int | None = None) -> dict:
     return tc
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
+    """The options of this script (also read by tuning/chatter_gradient.py, for the same set-up)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/robust")
     ap.add_argument("--modes", nargs="+", default=["none", "cvar", "minmax"])
@@ -122,6 +123,11 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="+", default=[12345, 23456], help="fresh attacks' seeds")
     ap.add_argument("--seed", type=int, default=0, help="scenarios.seed of every run")
     ap.add_argument("--quick", action="store_true")
+    return ap
+
+
+def main(argv=None):
+    ap = parser()
     args = ap.parse_args(argv)
     if args.quick:  # a smoke size: tiny attacks
         args.starts, args.iters, args.val_starts, args.val_iters, args.seeds = 4, 1, 2, 1, args.seeds[:1]
