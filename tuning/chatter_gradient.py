@@ -8,7 +8,11 @@ the chattering term's gradient in the tuned parameters ``u``. A step of length `
 prediction beside the measured change of the training chattering term (same minibatch, exact
 forward) and of the validation chattering and tracking (exact controller, evaluation horizon).
 
-    python tuning/chatter_gradient.py CHECKPOINT [robust_compare options: --seed 1 --horizon 4 ...]
+    python tuning/chatter_gradient.py CHECKPOINT [--term adapt] [robust_compare options: --seed 1 ...]
+
+``--term adapt``: the same along the gradient of the adaptive-gain term (:math:`\\zeta_1` at the
+end of the rollout, ``cost.w_adapt``'s term) instead: the chattering of super-twisting scales with
+:math:`\\zeta_1` and :math:`\\zeta_2 = 2\\tau\\zeta_1`.
 
 ``CHECKPOINT``: a tuning run's ``checkpoint.npz`` (its ``u.*`` entries); the set-up (scenarios,
 horizon, cost) is robust_compare.py's for the same options.
@@ -16,6 +20,7 @@ horizon, cost) is robust_compare.py's for the same options.
 
 from __future__ import annotations
 
+import copy
 import sys
 from pathlib import Path
 
@@ -34,7 +39,9 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0].startswith("-"):
         sys.exit("usage: chatter_gradient.py CHECKPOINT [robust_compare options]")
-    ck, args = Path(argv[0]), robust_compare.parser().parse_args(argv[1:])
+    ap = robust_compare.parser()
+    ap.add_argument("--term", choices=("chatter", "adapt"), default="chatter", help="term to step against")
+    ck, args = Path(argv[0]), ap.parse_args(argv[1:])
     jax = start_jax()
     import jax.numpy as jnp
 
@@ -50,13 +57,21 @@ def main(argv=None):
     u = {k: jnp.asarray(z[f"u.{k}"], run.u0[k].dtype) for k in run.u0}
     step = tc["optim"]["steps"] - 1  # the last horizon of the schedule, one fixed minibatch
     _, t1, g1 = run.value_and_grad(u, step, 1.0)
-    _, _, g0 = run.value_and_grad(u, step, 0.0)
+    if args.term == "chatter":  # the loss is linear in the traced chattering weight
+        _, _, g0 = run.value_and_grad(u, step, 0.0)
+    else:  # w_adapt is not traced: the same loss with the term's weight one higher
+        tc2 = copy.deepcopy(tc)
+        tc2["cost"]["w_adapt"] += 1.0
+        g0, g1 = g1, Run(validate(tc2), jax.devices(), log=lambda s: None).value_and_grad(u, step, 1.0)[2]
     gc = {k: g1[k] - g0[k] for k in u}
     norm = float(jnp.sqrt(sum(jnp.sum(v * v) for v in gc.values())))
     n_val, T = tc["scenarios"]["val"], tc["eval"]["T"]
     v0 = run.cost_of(u, "val", n_val, T)
-    print(f"{ck}: training chattering term {float(t1['chatter']):.4f}, |g_c| {norm:.4f}")
-    print("| h | predicted change | training chattering | validation chattering | validation tracking |")
+    print(f"{ck}: training chattering term {float(t1['chatter']):.4f}, |{args.term} gradient| {norm:.4f}")
+    print(
+        f"| h | predicted change of the {args.term} term | training chattering | validation chattering "
+        "| validation tracking |"
+    )
     print("|---|---|---|---|---|")
     for h in STEPS:
         un = {k: u[k] - h * gc[k] / norm for k in u}
