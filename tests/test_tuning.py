@@ -265,6 +265,10 @@ def test_chatter_gradient_script_prints_its_table(tmp_path):
     assert len(rows) == 4
     for _h, pred, *measured in rows:
         assert float(pred) < 0 and all(np.isfinite(float(m)) for m in measured)
+    # the paper's zeta1 starts below its floor and grows at eta, whatever the tuned gains, for
+    # longer than the smoke size's 0.3 s: the adapt term has no gradient, and the script says so
+    p = subprocess.run([*cmd, "--term", "adapt"], capture_output=True, text=True)
+    assert p.returncode == 0 and "adapt term's gradient is zero" in p.stdout, p.stderr[-3000:]
     np.savez(ck, other=np.zeros(1))
     p = subprocess.run(cmd, capture_output=True, text=True)
     assert p.returncode != 0 and "no u.lam1" in p.stderr

@@ -65,6 +65,9 @@ def main(argv=None):
         g0, g1 = g1, Run(validate(tc2), jax.devices(), log=lambda s: None).value_and_grad(u, step, 1.0)[2]
     gc = {k: g1[k] - g0[k] for k in u}
     norm = float(jnp.sqrt(sum(jnp.sum(v * v) for v in gc.values())))
+    if norm == 0.0:  # e.g. the adapt term while every zeta1 is below its floor (it grows at eta)
+        print(f"{ck}: the {args.term} term's gradient is zero at these gains: no direction to step along")
+        return
     n_val, T = tc["scenarios"]["val"], tc["eval"]["T"]
     v0 = run.cost_of(u, "val", n_val, T)
     print(f"{ck}: training chattering term {float(t1['chatter']):.4f}, |{args.term} gradient| {norm:.4f}")
