@@ -36,12 +36,11 @@ STEPS = (0.01, 0.03, 0.1, 0.3)
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0].startswith("-"):
-        sys.exit("usage: chatter_gradient.py CHECKPOINT [robust_compare options]")
     ap = robust_compare.parser()
+    ap.add_argument("checkpoint", type=Path, help="a tuning run's checkpoint.npz")
     ap.add_argument("--term", choices=("chatter", "adapt"), default="chatter", help="term to step against")
-    ck, args = Path(argv[0]), ap.parse_args(argv[1:])
+    args = ap.parse_args(argv)
+    ck = args.checkpoint
     jax = start_jax()
     import jax.numpy as jnp
 

@@ -146,7 +146,7 @@ def main(argv=None):
 
     out = Path(args.out)
     dset = Z.load_set(str(HERE / "robust_set.toml"))
-    gains, runs, wall, owner = {}, {}, {}, {}
+    tuned, runs, wall = {}, {}, {}  # tuned: name -> (the run, its gains u: run.params say which)
     plan = [(m, m) for m in args.modes]
     if not args.cold:
         plan = [("none", "none")] + [(m, f"{m}-fine") for m in args.modes if m != "none"]
@@ -173,11 +173,9 @@ def main(argv=None):
         res = train(run, out / label, u_start=start if fine else None)
         if label == "none":
             start = res["u"]
-        gains.setdefault("paper", run.u0)
-        owner.setdefault("paper", run)
+        tuned.setdefault("paper", (run, run.u0))
         name = {"none": "nominal-tuned", "continued": "nominal-continued"}.get(label, f"{label}-tuned")
-        gains[name] = res["u"]
-        owner[name] = run  # its tune.params say which gains res["u"] holds
+        tuned[name] = (run, res["u"])
         runs[label] = run
         wall[label] = res["history"][-1]["wall_s"]
         best = f"best step {res['step']}, val {res['val']['total']:.3f}"
@@ -189,9 +187,9 @@ def main(argv=None):
     starts = run.pad(args.starts)
     ctx = A.Context(cfg_eval, dset, "itae", nominal_scale(cfg_eval), run.devices, starts)
     rows = []
-    for name, u in gains.items():
-        test = owner[name].cost_of(u, "test", n_test, T)
-        ctx.cfg = R.apply(cfg_eval, owner[name].params, u)
+    for name, (own, u) in tuned.items():
+        test = own.cost_of(u, "test", n_test, T)
+        ctx.cfg = R.apply(cfg_eval, own.params, u)
         worst = max(
             float(A.gradient_attack(ctx, args.iters * starts, seed=seed, keep=1)[0].values[0])
             for seed in args.seeds
