@@ -1,16 +1,19 @@
 """Robust tuning: the CVaR loss's known answer and gradient weights, the config's [robust]
-section, and one step of each robust mode on a tiny config."""
+section, one step of each robust mode on a tiny config, and the CMA-ES min-max search (its
+penalised objective's known answers, the pool's refresh, a resumed search equal to an
+uninterrupted one)."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tiny_tuning import tiny
+from tiny_tuning import ES_MINMAX, tiny
 
 from jaxsmc.robust import costs as C
 from jaxsmc.robust import sets as Z
 from jaxsmc.sim.config import ConfigError
 from jaxsmc.tuner import robust as RB
+from jaxsmc.tuner import robust_es as ES
 from jaxsmc.tuner.run import Run
 
 
@@ -42,6 +45,12 @@ def test_cvar_at_the_quantile_is_the_mean_of_the_tail_and_weights_only_the_tail(
         ({"val_starts": 0}, "robust.val_starts"),
         ({"val_iters": 1.5}, "robust.val_iters: expected an integer"),
         ({"select": "attack", "set": "no_such_set.toml"}, "does not exist"),
+        ({"method": "es"}, "robust.method: expected 'gradient' or 'cmaes'"),
+        ({"method": "cmaes"}, "robust.mode must be 'minmax', got 'none'"),
+        ({"mode": "minmax", "method": "cmaes", "sigma0": 0.0}, "robust.sigma0: must be > 0"),
+        ({"popsize": 1}, "robust.popsize: 0 (CMA's default) or at least 2"),
+        ({"attack_starts": 0}, "robust.attack_starts"),
+        ({"penalty": -1.0}, "robust.penalty: must be >= 0"),
     ],
 )
 def test_bad_robust_section_names_the_field(over, needle):
@@ -100,3 +109,61 @@ def test_selection_on_the_validation_attack(tmp_path):
     w0 = RB.val_worst(run, run.u0)
     assert RB.val_worst(run, run.u0) == w0  # the same starts at every validation
     assert res["val"]["worst"] == min([w0] + [r["val_worst"] for r in rows])
+
+
+def test_the_penalised_worst_case_has_known_answers():
+    ok = {"total": 1.0, "chatter": 0.9, "failures": 0}
+    f = lambda t, cap=0.95, slack=1.1: ES.penalised(2.0, 4.0, t, 1.0, cap, slack, 10.0)  # noqa: E731
+    assert f(ok) == 0.5  # feasible: the worst case relative to the start's
+    assert f({**ok, "chatter": 1.05}) == pytest.approx(0.5 + 10.0 * 0.1)
+    assert f({**ok, "chatter": 1.05}, cap=0.0) == 0.5  # no cap: chattering free
+    assert f({**ok, "total": 1.3}) == pytest.approx(0.5 + 10.0 * 0.2)
+    assert f({**ok, "total": 1.3}, slack=0.0) == 0.5
+    assert f({**ok, "failures": 2}) == pytest.approx(0.5 + 20.0)
+    assert ES.penalised(float("inf"), 4.0, ok, 1.0, 0.95, 1.1, 10.0) == 1e30
+    assert ES.penalised(float("nan"), 4.0, ok, 1.0, 0.95, 1.1, 10.0) == 1e30
+
+
+def test_a_pool_refresh_keeps_its_size_the_new_points_and_the_costliest_old_ones():
+    dset = Z.DisturbanceSet()
+    old = Z.sample(dset, jax.random.key(1), 6, jnp.float32)
+    new = Z.sample(dset, jax.random.key(2), 2, jnp.float32)
+    costs = np.array([0.3, np.nan, 0.1, 0.5, 0.2, 0.4])  # a diverged point ranks first
+    merged = ES.merge_pool(old, costs, new)
+    assert merged.n == 6
+    np.testing.assert_array_equal(merged.amp[..., :2], np.asarray(new.amp))
+    np.testing.assert_array_equal(merged.amp[..., 2:], np.asarray(old.amp)[..., [1, 3, 5, 0]])
+
+
+def _es_config(steps):
+    return tiny(
+        robust={**ES_MINMAX, "select": "attack", "val_starts": 2, "val_iters": 1},
+        optim={"steps": steps, "val_every": 1},
+        cost={"chatter_cap": 1.0},
+        base={"set": ["sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"]},
+    )
+
+
+@pytest.mark.slow
+def test_cmaes_minmax_resumes_to_the_uninterrupted_result_and_never_returns_worse_than_its_start(
+    tmp_path,
+):
+    from jaxsmc.tuner.cost import better
+
+    run = Run(_es_config(3), jax.devices()[:2], log=lambda s: None)
+    full = ES.search(run, tmp_path / "full")
+    hist = full["history"]
+    assert [r["step"] for r in hist] == [1, 2, 3]
+    assert all(np.isfinite(r["loss"]) and np.isfinite(r["val_worst"]) for r in hist)
+    assert (tmp_path / "full/history.csv").read_text().splitlines()[0].endswith("pool_worst,sigma")
+    # the result is the best validated mean, the start's validation included
+    v0 = {**run.cost_of(run.u0, "val", 4, 0.5), "worst": RB.val_worst(run, run.u0)}
+    assert not better(v0, full["val"], 1.0, 1.1 * v0["total"])
+    # two generations, then a third from the checkpoint: the same history and result
+    ES.search(Run(_es_config(2), jax.devices()[:2], log=lambda s: None), tmp_path / "part")
+    again = ES.search(
+        Run(_es_config(3), jax.devices()[:2], log=lambda s: None), tmp_path / "part", resume=True
+    )
+    strip = lambda h: [{k: v for k, v in r.items() if k != "wall_s"} for r in h]  # noqa: E731
+    assert strip(again["history"]) == strip(hist)
+    assert all(np.array_equal(np.asarray(again["u"][k]), np.asarray(full["u"][k])) for k in full["u"])

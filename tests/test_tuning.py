@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from tiny_tuning import tiny
+from tiny_tuning import ES_MINMAX, tiny
 
 import jaxsmc
 from jaxsmc import reparam as R
@@ -367,3 +367,24 @@ def test_the_tuning_namespace_keeps_the_single_module_names():
     for name in TU.__all__:
         homes = [m for m in (baselines, config, cost, loop, report, run) if name in vars(m)]
         assert homes and all(getattr(m, name) is getattr(TU, name) for m in homes), name
+
+
+@pytest.mark.slow
+def test_tune_cli_runs_the_cmaes_min_max_and_reports_it(tmp_path):
+    from jaxsmc.io import toml_dumps
+
+    tc = tiny(
+        robust=ES_MINMAX,
+        optim={"steps": 2, "val_every": 1},
+        baseline={"method": "none"},
+    )
+    cfgf = tmp_path / "es.toml"
+    cfgf.write_text(toml_dumps(tc))
+    out = tmp_path / "run"
+    p = _cli("tune", "--config", str(cfgf), "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert set(json.loads((out / "heldout.json").read_text())) == {"paper", "tuned (CMA-ES min-max)"}
+    assert "CMA-ES min-max (jaxsmc.tuner.robust_es): 2 generations" in (out / "report.md").read_text()
+    rows = (out / "history.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].endswith("pool_worst,sigma")
+    assert (out / "fig_loss.png").exists() and (out / "gains.toml").exists()

@@ -14,3 +14,16 @@ def tiny(**over) -> dict:
     for sec, d in over.items():
         tc[sec].update(d)
     return validate(tc)
+
+
+ES_MINMAX = {
+    "mode": "minmax",
+    "method": "cmaes",
+    "pool": 2,
+    "every": 1,
+    "attack_steps": 1,
+    "attack_starts": 2,
+    "popsize": 3,
+    "attack_cost": "itae",
+}
+"""A ``[robust]`` section for the CMA-ES min-max search at a tiny size."""

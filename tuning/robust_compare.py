@@ -63,7 +63,13 @@ def parser() -> argparse.ArgumentParser:
     """The options of this script (also read by tuning/chatter_gradient.py, for the same set-up)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="runs/robust")
-    ap.add_argument("--modes", nargs="+", default=["none", "cvar", "minmax"])
+    ap.add_argument(
+        "--modes",
+        nargs="+",
+        choices=["none", "cvar", "minmax", "cmaes"],
+        default=["none", "cvar", "minmax"],
+        help="cmaes: the min-max searched by CMA-ES (robust.method = 'cmaes'), fine-tuning only",
+    )
     ap.add_argument("--starts", type=int, default=256, help="starts of the fresh attack")
     ap.add_argument("--iters", type=int, default=4, help="iterations of the fresh attack")
     ap.add_argument("--x0", choices=list(X0), default="rest", help="initial state of every rollout")
@@ -120,6 +126,17 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--slack", type=float, default=1.1, help="robust.slack of the selection")
     ap.add_argument("--val-starts", type=int, default=64, help="robust.val_starts")
     ap.add_argument("--val-iters", type=int, default=4, help="robust.val_iters")
+    ap.add_argument("--es-pool", type=int, default=64, help="robust.pool of the cmaes mode")
+    ap.add_argument("--es-every", type=int, default=3, help="robust.every of the cmaes mode (generations)")
+    ap.add_argument(
+        "--es-attack-steps", type=int, default=4, help="robust.attack_steps of the cmaes mode's pool attack"
+    )
+    ap.add_argument("--es-starts", type=int, default=128, help="robust.attack_starts of the cmaes mode")
+    ap.add_argument(
+        "--es-batch", type=int, default=64, help="training scenarios of the cmaes mode's constraints"
+    )
+    ap.add_argument("--sigma0", type=float, default=0.2, help="robust.sigma0 of the cmaes mode")
+    ap.add_argument("--penalty", type=float, default=20.0, help="robust.penalty of the cmaes mode")
     ap.add_argument("--seeds", type=int, nargs="+", default=[12345, 23456], help="fresh attacks' seeds")
     ap.add_argument("--seed", type=int, default=0, help="scenarios.seed of every run")
     ap.add_argument("--quick", action="store_true")
@@ -131,8 +148,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.quick:  # a smoke size: tiny attacks
         args.starts, args.iters, args.val_starts, args.val_iters, args.seeds = 4, 1, 2, 1, args.seeds[:1]
+        args.es_pool, args.es_starts, args.es_attack_steps, args.es_batch = 2, 2, 1, 4
     if not args.cold and args.modes[0] != "none":
         ap.error("robust fine-tuning starts from the nominal run: --modes must begin with none (or --cold)")
+    if args.cold and "cmaes" in args.modes:
+        ap.error("--modes cmaes is a fine-tuning from the nominal run: drop --cold")
 
     jax = start_jax()
 
@@ -141,6 +161,7 @@ def main(argv=None):
     from jaxsmc.tuner import reparam as R
     from jaxsmc.tuner.config import validate
     from jaxsmc.tuner.loop import train
+    from jaxsmc.tuner.robust_es import search
     from jaxsmc.tuner.run import Run
     from jaxsmc.workflows.attack_job import nominal_scale
 
@@ -149,7 +170,9 @@ def main(argv=None):
     tuned, runs, wall = {}, {}, {}  # tuned: name -> (the run, its gains u: run.params say which)
     plan = [(m, m) for m in args.modes]
     if not args.cold:
-        plan = [("none", "none")] + [(m, f"{m}-fine") for m in args.modes if m != "none"]
+        plan = [("none", "none")] + [
+            (m, "minmax-cmaes" if m == "cmaes" else f"{m}-fine") for m in args.modes if m != "none"
+        ]
         plan.append(("none", "continued"))
     start = None
     for mode, label in plan:
@@ -168,9 +191,21 @@ def main(argv=None):
                 tc["robust"].update(
                     select="attack", slack=args.slack, val_starts=args.val_starts, val_iters=args.val_iters
                 )
+        if mode == "cmaes":
+            tc["robust"].update(
+                mode="minmax",
+                method="cmaes",
+                pool=args.es_pool,
+                every=args.es_every,
+                attack_steps=args.es_attack_steps,
+                attack_starts=args.es_starts,
+                sigma0=args.sigma0,
+                penalty=args.penalty,
+            )
+            tc["scenarios"]["batch"] = args.es_batch
         tc = validate(tc)
         run = Run(tc, jax.devices(), log=lambda s: None)
-        res = train(run, out / label, u_start=start if fine else None)
+        res = (search if mode == "cmaes" else train)(run, out / label, u_start=start if fine else None)
         if label == "none":
             start = res["u"]
         tuned.setdefault("paper", (run, run.u0))
@@ -229,6 +264,17 @@ def main(argv=None):
             f"({args.val_starts} starts x {args.val_iters} iterations) with validation chattering <= "
             f"{args.select_cap:g} and validation cost <= {args.slack:g} x the nominal gains'; "
             "nominal-continued: the nominal gains continued as long, nominal selection."
+        )
+        + (
+            f" minmax-cmaes: CMA-ES min-max (robust.method = 'cmaes') from the nominal run's best gains, "
+            f"{args.robust_steps} generations from sigma0 {args.sigma0:g}, the worst ITAE of a pool of "
+            f"{args.es_pool} attacked points (refreshed every {args.es_every} generations by "
+            f"{args.es_starts} starts x {args.es_attack_steps} iterations), chattering <= "
+            f"{args.select_cap:g} and cost <= "
+            f"{args.slack:g} x the start's on {args.es_batch} training scenarios (penalty {args.penalty:g}), "
+            "the same selection."
+            if "cmaes" in args.modes
+            else ""
         ),
         "",
         f"Held-out: {n_test} `test` scenarios of '{tc['scenarios']['family']}', {T:g} s, exact controller "

@@ -17,7 +17,10 @@ pool of ``pool`` scenarios of the disturbance set ``set`` (a TOML file of :mod:`
 gains are the best, ``"val"`` those of the lowest validation cost, ``"attack"`` those of the lowest
 worst case that a validation attack of ``val_starts`` starts x ``val_iters`` iterations on
 ``attack_cost`` finds, among those whose validation cost is at most ``slack`` times the starting
-gains' (0: no limit); :mod:`jaxsmc.tuner.robust`). A run that
+gains' (0: no limit); :mod:`jaxsmc.tuner.robust`; ``method``: how the min-max is searched,
+``"gradient"`` the optimiser of ``[optim]`` on the loss above, ``"cmaes"`` CMA-ES on the pool's
+worst case with the chattering and cost as constraints, ``sigma0``, ``popsize``,
+``attack_starts`` and ``penalty`` its settings, :mod:`jaxsmc.tuner.robust_es`). A run that
 cannot go on raises :class:`TuningError`.
 """
 
@@ -80,6 +83,11 @@ SCHEMA = {
         "slack": 1.1,
         "val_starts": 64,
         "val_iters": 4,
+        "method": "gradient",
+        "sigma0": 0.2,
+        "popsize": 0,
+        "attack_starts": 64,
+        "penalty": 20.0,
     },
 }
 
@@ -205,6 +213,18 @@ def validate(raw: dict) -> dict:
         raise ConfigError(f"robust.slack: 0 (off) or a factor of at least 1, got {r['slack']:g}")
     _num("robust.val_starts", r["val_starts"], 1, integer=True)
     _num("robust.val_iters", r["val_iters"], 1, integer=True)
+    if r["method"] not in ("gradient", "cmaes"):
+        raise ConfigError(f"robust.method: expected 'gradient' or 'cmaes', got {r['method']!r}")
+    if r["method"] == "cmaes" and r["mode"] != "minmax":
+        raise ConfigError(
+            f"robust.method = 'cmaes' searches the min-max: robust.mode must be 'minmax', got {r['mode']!r}"
+        )
+    _num("robust.sigma0", r["sigma0"], 0.0, lo_open=True)
+    _num("robust.popsize", r["popsize"], 0, integer=True)
+    if r["popsize"] == 1:
+        raise ConfigError("robust.popsize: 0 (CMA's default) or at least 2, got 1")
+    _num("robust.attack_starts", r["attack_starts"], 1, integer=True)
+    _num("robust.penalty", r["penalty"], 0.0)
     if r["mode"] == "minmax" or r["select"] == "attack":
         from ..robust.sets import load_set
 

@@ -175,6 +175,17 @@ def gain_values(u: dict, params) -> dict:
     return {k: np.asarray(v) for k, v in R.values(u, params).items()}
 
 
+def start_u(run: Run, u_start: dict | None) -> dict:
+    """The parameters a run starts from: ``run.u0``, with the values of ``u_start`` where it has
+    them (cast to ``run.u0``'s dtypes); a parameter of ``u_start`` the run does not tune is
+    refused (ValueError), since its value would be lost."""
+    extra = sorted(set(u_start or {}) - set(run.u0))
+    if extra:
+        raise ValueError(f"u_start: {', '.join(extra)} not among this run's tune.params")
+    start = u_start or {}
+    return {k: jnp.asarray(start.get(k, a), a.dtype) for k, a in run.u0.items()}
+
+
 def _lists(u: dict) -> dict:
     return {k: np.asarray(a).tolist() for k, a in u.items()}
 
@@ -205,11 +216,7 @@ def train(
     tc, params = run.tc, run.params
     o = tc["optim"]
     opt = make_optimizer(tc)
-    extra = sorted(set(u_start or {}) - set(run.u0))
-    if extra:  # their tuned values would be lost: the run would use the base config's
-        raise ValueError(f"u_start: {', '.join(extra)} not among this run's tune.params")
-    start = run.u0 if u_start is None else u_start
-    u0 = {k: jnp.asarray(start.get(k, a), a.dtype) for k, a in run.u0.items()}
+    u0 = start_u(run, u_start)
     dtypes = {k: a.dtype for k, a in u0.items()}
     state = init_state(opt, u0, tc["cost"]["w_chatter"])
     ck = out / "checkpoint.npz"
@@ -267,8 +274,7 @@ def train(
                 f"{o['max_skip_share']}); try a smaller optim.lr or the 'smooth' surrogate"
             )
     _write_history(out / "history.csv", state.history)
-    gh = state.gains_history
-    write_npz(out / "gains_history.npz", **{k: np.asarray([h[k] for h in gh]) for k in gh[0]} if gh else {})
+    write_gains_history(out / "gains_history.npz", state.gains_history)
     return {
         "u": _arrays(state.best["u"], dtypes),
         "step": state.best["step"],
@@ -276,6 +282,11 @@ def train(
         "final_u": state.u,
         "history": state.history,
     }
+
+
+def write_gains_history(path: Path, gh: list):
+    """``gains_history.npz``: per gain, its values after every step (rows of ``gh``)."""
+    write_npz(path, **{k: np.asarray([h[k] for h in gh]) for k in gh[0]} if gh else {})
 
 
 def _save(out: Path, state: TrainState):
@@ -314,10 +325,10 @@ def _restore(path: Path, template: TrainState) -> TrainState:
     )
 
 
-def _write_history(path, history):
+def _write_history(path, history, fields=HISTORY):
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=HISTORY, lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     w.writeheader()
     for r in history:
-        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in HISTORY})
+        w.writerow({k: ("" if r.get(k) is None else r[k]) for k in fields})
     atomic_write(path, buf.getvalue())

@@ -101,13 +101,25 @@ def report_markdown(run: Run, result: dict, es: dict | None, heldout_md: str, st
     tc = run.tc
     steps, batch = tc["optim"]["steps"], run.pad(tc["scenarios"]["batch"])
     val_start = run.cost_of(run.u0, "val", tc["scenarios"]["val"], tc["eval"]["T"])["total"]
+    r = tc["robust"]
+    if r["method"] == "cmaes":
+        how = (
+            f"CMA-ES min-max (jaxsmc.tuner.robust_es): {steps} generations from sigma0 "
+            f"{r['sigma0']:g}, on the worst '{r['attack_cost']}' of a pool of {run.pad(r['pool'])} "
+            f"attacked points (refreshed every {r['every']} generations by {r['attack_starts']} starts x "
+            f"{r['attack_steps']} iterations) with {batch} training scenarios' chattering and cost as "
+            f"constraints (penalty {r['penalty']:g})"
+        )
+    else:
+        how = (
+            f"{steps} steps of {batch} scenarios ({steps * batch} rollouts), surrogate "
+            f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode"
+        )
     rep = [
         "# Tuning report",
         "",
         f"Tuned: {', '.join(p.name for p in run.params)} of "
-        f"{run.controller} on '{tc['scenarios']['family']}' scenarios; {steps} steps of "
-        f"{batch} scenarios ({steps * batch} rollouts), surrogate "
-        f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode. Best on validation at "
+        f"{run.controller} on '{tc['scenarios']['family']}' scenarios; {how}. Best on validation at "
         f"step {result['step']} (val cost {result['val']['total']:.3f}; {start} = {val_start:.3f}).",
         ""
         if es is None

@@ -1,5 +1,6 @@
 """The main job, :func:`run_tune`: tune the gains by gradient descent through the closed loop
-(:mod:`jaxsmc.tuner`), run the gradient-free baseline on the same budget, compare the starting,
+(:mod:`jaxsmc.tuner`; with ``robust.method = "cmaes"`` by the CMA-ES min-max search of
+:mod:`jaxsmc.tuner.robust_es`), run the gradient-free baseline on the same budget, compare the starting,
 tuned and baseline gains on held-out scenarios, and write the gains files, the figures and
 ``report.md``."""
 
@@ -20,6 +21,7 @@ from ..tuner.baselines import run_baseline
 from ..tuner.config import base_raw
 from ..tuner.loop import gain_values, train
 from ..tuner.report import gains_toml, heldout, heldout_markdown, report_markdown
+from ..tuner.robust_es import search
 from ..tuner.run import Run
 from . import experiment
 from .single import paper_figures
@@ -66,14 +68,15 @@ def run_tune(
             f"tuning {', '.join(p.name for p in run.params)} of {run.controller} on "
             f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devs)} device(s)"
         )
-        res = train(run, work, resume=resume, progress=progress)
+        es_minmax = tc["robust"]["method"] == "cmaes"
+        res = (search if es_minmax else train)(run, work, resume=resume, progress=progress)
         # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
         start = (
             ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
             if not tc["base"]["gains"]
             else "start gains"
         )
-        candidates = {start: run.u0, "tuned (gradient)": res["u"]}
+        candidates = {start: run.u0, "tuned (CMA-ES min-max)" if es_minmax else "tuned (gradient)": res["u"]}
         budget = steps * run.pad(tc["scenarios"]["batch"])
         es = None
         if tc["baseline"]["method"] != "none":
