@@ -234,7 +234,7 @@ def test_tuning_scripts_run_at_smoke_size(script, tmp_path):
         assert (tmp_path / "runs/fair_comparison/compare_tuned/table.md").exists()
     if script == "robust_compare.py":
         rows = {r["gains"]: r for r in json.loads((tmp_path / "runs/robust/results.json").read_text())}
-        fine = {"cvar-fine-tuned", "minmax-fine-tuned", "nominal-continued"}
+        fine = {"cvar-fine-tuned", "minmax-fine-tuned", "minmax-cmaes-tuned", "nominal-continued"}
         assert set(rows) == {"paper", "nominal-tuned", *fine}
         assert all(r["attack_worst_itae"] > 0 and r["heldout_failures"] == 0 for r in rows.values())
     if script == "pareto_chattering.py":

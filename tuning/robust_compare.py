@@ -1,12 +1,13 @@
 """Nominal against robust tuning: the default tuning shrunk, run with ``robust.mode`` none, cvar
-and minmax (pool attacked in ``robust_set.toml``); each result (and the paper gains) evaluated on
-held-out ``test`` scenarios (mean tracking, chattering, total cost; paper = 1) and by fresh
-gradient attacks in the same set (worst ITAE over ``--seeds``, other seeds than the min-max pool's
-and the validation attack's). Every run has the same tuning cost (``--w-chatter``,
-``--chatter-cap``, ``--dual-rate``); only the loss differs. Writes ``table.md`` and
-``results.json`` into ``--out``.
+and minmax (pool attacked in ``robust_set.toml``), the min-max also searched by CMA-ES
+(``cmaes``: ``robust.method = "cmaes"``, :mod:`jaxsmc.tuner.robust_es`); each result (and the
+paper gains) evaluated on held-out ``test`` scenarios (mean tracking, chattering, total cost;
+paper = 1) and by fresh gradient attacks in the same set (worst ITAE over ``--seeds``, other
+seeds than the min-max pool's and the validation attack's). Every run has the same tuning cost
+(``--w-chatter``, ``--chatter-cap``, ``--dual-rate``); only the loss differs. Writes ``table.md``
+and ``results.json`` into ``--out``.
 
-    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax] [--x0 rest]
+    python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax cmaes] [--x0 rest]
         [--cold] [--quick]
 
 By default the robust runs are robust fine-tuning: they start from the nominal run's best gains
@@ -67,7 +68,7 @@ def parser() -> argparse.ArgumentParser:
         "--modes",
         nargs="+",
         choices=["none", "cvar", "minmax", "cmaes"],
-        default=["none", "cvar", "minmax"],
+        default=["none", "cvar", "minmax", "cmaes"],
         help="cmaes: the min-max searched by CMA-ES (robust.method = 'cmaes'), fine-tuning only",
     )
     ap.add_argument("--starts", type=int, default=256, help="starts of the fresh attack")
