@@ -120,6 +120,8 @@ def test_the_penalised_worst_case_has_known_answers():
     assert f({**ok, "total": 1.3}) == pytest.approx(0.5 + 10.0 * 0.2)
     assert f({**ok, "total": 1.3}, slack=0.0) == 0.5
     assert f({**ok, "failures": 2}) == pytest.approx(0.5 + 20.0)
+    # the pool's weight mixes in the nominal cost: a quarter of 0.5 and three quarters of 1.0
+    assert ES.penalised(2.0, 4.0, ok, 1.0, 0.95, 1.1, 10.0, weight=0.25) == pytest.approx(0.875)
     assert ES.penalised(float("inf"), 4.0, ok, 1.0, 0.95, 1.1, 10.0) == 1e30
     assert ES.penalised(float("nan"), 4.0, ok, 1.0, 0.95, 1.1, 10.0) == 1e30
 
@@ -151,7 +153,7 @@ def test_cmaes_minmax_resumes_to_the_uninterrupted_result_and_never_returns_wors
     from jaxsmc.tuner.cost import better
 
     run = Run(_es_config(3), jax.devices()[:2], log=lambda s: None)
-    full = ES.search(run, tmp_path / "full")
+    full = ES.cmaes_minmax(run, tmp_path / "full")
     hist = full["history"]
     assert [r["step"] for r in hist] == [1, 2, 3]
     assert all(np.isfinite(r["loss"]) and np.isfinite(r["val_worst"]) for r in hist)
@@ -160,8 +162,8 @@ def test_cmaes_minmax_resumes_to_the_uninterrupted_result_and_never_returns_wors
     v0 = {**run.cost_of(run.u0, "val", 4, 0.5), "worst": RB.val_worst(run, run.u0)}
     assert not better(v0, full["val"], 1.0, 1.1 * v0["total"])
     # two generations, then a third from the checkpoint: the same history and result
-    ES.search(Run(_es_config(2), jax.devices()[:2], log=lambda s: None), tmp_path / "part")
-    again = ES.search(
+    ES.cmaes_minmax(Run(_es_config(2), jax.devices()[:2], log=lambda s: None), tmp_path / "part")
+    again = ES.cmaes_minmax(
         Run(_es_config(3), jax.devices()[:2], log=lambda s: None), tmp_path / "part", resume=True
     )
     strip = lambda h: [{k: v for k, v in r.items() if k != "wall_s"} for r in h]  # noqa: E731

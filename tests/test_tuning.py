@@ -341,7 +341,7 @@ def test_forward_mode_gradient_equals_reverse_mode():
 
 
 def test_the_tuning_namespace_keeps_the_single_module_names():
-    from jaxsmc.tuner import baselines, config, cost, loop, report, run
+    from jaxsmc.tuner import baselines, config, cost, loop, report, robust_es, run
 
     old = [
         "SCHEMA",
@@ -365,7 +365,7 @@ def test_the_tuning_namespace_keeps_the_single_module_names():
     ]
     assert set(old) <= set(TU.__all__) and jaxsmc.tuning is TU and TU.R is R
     for name in TU.__all__:
-        homes = [m for m in (baselines, config, cost, loop, report, run) if name in vars(m)]
+        homes = [m for m in (baselines, config, cost, loop, report, robust_es, run) if name in vars(m)]
         assert homes and all(getattr(m, name) is getattr(TU, name) for m in homes), name
 
 

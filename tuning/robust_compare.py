@@ -5,7 +5,8 @@ paper gains) evaluated on held-out ``test`` scenarios (mean tracking, chattering
 paper = 1) and by fresh gradient attacks in the same set (worst ITAE over ``--seeds``, other
 seeds than the min-max pool's and the validation attack's). Every run has the same tuning cost
 (``--w-chatter``, ``--chatter-cap``, ``--dual-rate``); only the loss differs. Writes ``table.md``
-and ``results.json`` into ``--out``.
+and ``results.json`` into ``--out``, and each run's best gains as ``--out/<run>/gains.toml``
+(``jaxsmc attack --gains`` takes them).
 
     python tuning/robust_compare.py --out runs/robust [--modes none cvar minmax cmaes] [--x0 rest]
         [--cold] [--quick]
@@ -137,6 +138,12 @@ def parser() -> argparse.ArgumentParser:
         "--es-batch", type=int, default=64, help="training scenarios of the cmaes mode's constraints"
     )
     ap.add_argument("--sigma0", type=float, default=0.2, help="robust.sigma0 of the cmaes mode")
+    ap.add_argument(
+        "--es-weight",
+        type=float,
+        default=1.0,
+        help="robust.weight of the cmaes mode (1: the pool's worst case alone; 0: the nominal cost alone)",
+    )
     ap.add_argument("--penalty", type=float, default=20.0, help="robust.penalty of the cmaes mode")
     ap.add_argument("--seeds", type=int, nargs="+", default=[12345, 23456], help="fresh attacks' seeds")
     ap.add_argument("--seed", type=int, default=0, help="scenarios.seed of every run")
@@ -157,12 +164,14 @@ def main(argv=None):
 
     jax = start_jax()
 
+    from jaxsmc.io import atomic_write
     from jaxsmc.robust import attack as A
     from jaxsmc.robust import sets as Z
     from jaxsmc.tuner import reparam as R
     from jaxsmc.tuner.config import validate
     from jaxsmc.tuner.loop import train
-    from jaxsmc.tuner.robust_es import search
+    from jaxsmc.tuner.report import gains_toml
+    from jaxsmc.tuner.robust_es import cmaes_minmax
     from jaxsmc.tuner.run import Run
     from jaxsmc.workflows.attack_job import nominal_scale
 
@@ -202,11 +211,15 @@ def main(argv=None):
                 attack_starts=args.es_starts,
                 sigma0=args.sigma0,
                 penalty=args.penalty,
+                weight=args.es_weight,
             )
             tc["scenarios"]["batch"] = args.es_batch
         tc = validate(tc)
         run = Run(tc, jax.devices(), log=lambda s: None)
-        res = (search if mode == "cmaes" else train)(run, out / label, u_start=start if fine else None)
+        res = (cmaes_minmax if mode == "cmaes" else train)(run, out / label, u_start=start if fine else None)
+        atomic_write(
+            out / label / "gains.toml", gains_toml(run, res["u"], f"robust_compare {label}, seed {args.seed}")
+        )
         if label == "none":
             start = res["u"]
         tuned.setdefault("paper", (run, run.u0))
@@ -269,7 +282,8 @@ def main(argv=None):
         + (
             f" minmax-cmaes: CMA-ES min-max (robust.method = 'cmaes') from the nominal run's best gains, "
             f"{args.robust_steps} generations from sigma0 {args.sigma0:g}, the worst ITAE of a pool of "
-            f"{args.es_pool} attacked points (refreshed every {args.es_every} generations by "
+            f"{args.es_pool} attacked points (weight {args.es_weight:g}; refreshed every "
+            f"{args.es_every} generations by "
             f"{args.es_starts} starts x {args.es_attack_steps} iterations), chattering <= "
             f"{args.select_cap:g} and cost <= "
             f"{args.slack:g} x the start's on {args.es_batch} training scenarios (penalty {args.penalty:g}), "

@@ -9,8 +9,8 @@ forward rollouts only. From the starting gains' unconstrained parameters :math:`
 (:mod:`jaxsmc.tuner.reparam`), CMA-ES (the ``cma`` package) minimises
 
 .. math::
-    f(u) = \frac{\max_{p \in \mathcal P} c(u, p)}{\max_{p \in \mathcal P_0} c(u_0, p)}
-      + \rho\,\Big[\big(\bar\chi(u) - \chi_{max}\big)_+
+    f(u) = w\,\frac{\max_{p \in \mathcal P} c(u, p)}{\max_{p \in \mathcal P_0} c(u_0, p)}
+      + (1 - w)\,\frac{\bar J(u)}{\bar J(u_0)} + \rho\,\Big[\big(\bar\chi(u) - \chi_{max}\big)_+
       + \Big(\frac{\bar J(u)}{\bar J(u_0)} - s\Big)_+ + n_{div}(u)\Big],
 
 * :math:`c`: ``robust.attack_cost`` (a cost of :mod:`jaxsmc.robust.costs`, or the tuning cost),
@@ -19,8 +19,9 @@ forward rollouts only. From the starting gains' unconstrained parameters :math:`
 * :math:`\bar\chi`, :math:`\bar J`, :math:`n_{div}`: the mean chattering index (paper = 1), the
   mean tuning cost and the number of diverged scenarios of the first ``scenarios.batch`` training
   scenarios at ``eval.T`` (fixed: common random numbers across candidates and generations);
-* :math:`\chi_{max}` = ``cost.chatter_cap`` (0: no chattering constraint), :math:`s` =
-  ``robust.slack`` (0: none), :math:`\rho` = ``robust.penalty``.
+* :math:`w` = ``robust.weight`` (1: the pure min-max; 0: the nominal cost alone, under the same
+  constraints, a control), :math:`\chi_{max}` = ``cost.chatter_cap`` (0: no chattering
+  constraint), :math:`s` = ``robust.slack`` (0: none), :math:`\rho` = ``robust.penalty``.
 
 The pool starts as the worst points of a projected gradient attack on :math:`u_0`
 (:func:`jaxsmc.robust.attack.gradient_attack`: ``robust.attack_starts`` starts x
@@ -35,7 +36,7 @@ validation attack's worst case, :func:`jaxsmc.tuner.robust.val_worst`; order
 (0: CMA's default :math:`4 + \lfloor 3 \ln n \rfloor`) from step size ``robust.sigma0`` (in units of
 :math:`u`).
 
-:func:`search` checkpoints after every generation (CMA's state pickled, the pool, the best and
+:func:`cmaes_minmax` checkpoints after every generation (CMA's state pickled, the pool, the best and
 the history) and resumes from it.
 """
 
@@ -70,17 +71,26 @@ EXTRA = ["pool_worst", "sigma"]
 """The columns of this search's ``history.csv`` beside the loop's (:data:`jaxsmc.tuner.loop.HISTORY`)."""
 
 
-def penalised(worst: float, worst0: float, terms: dict, total0: float, cap: float, slack: float, rho: float):
+def penalised(
+    worst: float,
+    worst0: float,
+    terms: dict,
+    total0: float,
+    cap: float,
+    slack: float,
+    rho: float,
+    weight: float = 1.0,
+) -> float:
     """:math:`f(u)` of the module docstring from the pool's worst cost ``worst`` (``worst0`` at the
     start), the training ``terms`` (``total``, ``chatter``, ``failures``; ``total0`` at the start),
-    the chattering cap ``cap`` and the cost factor ``slack`` (0: off) and the penalty ``rho``; a
-    non-finite value is ``1e30`` (CMA ranks it last)."""
+    the chattering cap ``cap`` and the cost factor ``slack`` (0: off), the penalty ``rho`` and the
+    pool's weight ``weight``; a non-finite value is ``1e30`` (CMA ranks it last)."""
     viol = terms["failures"]
     if cap:
         viol += max(0.0, terms["chatter"] - cap)
     if slack:
         viol += max(0.0, terms["total"] / total0 - slack)
-    f = worst / worst0 + rho * viol
+    f = weight * worst / worst0 + (1.0 - weight) * terms["total"] / total0 + rho * viol
     return f if math.isfinite(f) else 1e30
 
 
@@ -140,7 +150,7 @@ class _Problem:
         return {**v, "worst": val_worst(self.run, u)} if tc["robust"]["select"] == "attack" else v
 
 
-def search(
+def cmaes_minmax(
     run: Run, out: Path, resume: bool = False, progress: Callable | None = None, u_start: dict | None = None
 ) -> dict:
     """CMA-ES min-max from the starting gains for ``optim.steps`` generations; writes
@@ -199,7 +209,9 @@ def search(
             w = prob.pool_costs(u, pool)
             worst = float(np.max(w)) if np.all(np.isfinite(w)) else math.inf
             terms = prob.train_terms(u)
-            f = penalised(worst, st["worst0"], terms, st["total0"], cap, r["slack"], r["penalty"])
+            f = penalised(
+                worst, st["worst0"], terms, st["total0"], cap, r["slack"], r["penalty"], r["weight"]
+            )
             scored.append((f, worst, terms))
         es.tell(X, [s[0] for s in scored])
         f, worst, terms = min(scored, key=lambda s: s[0])

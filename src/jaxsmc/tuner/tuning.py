@@ -2,7 +2,8 @@
 namespace: the names of :mod:`jaxsmc.tuner.config` (the tuning config), :mod:`~jaxsmc.tuner.cost`
 (the cost, its normalisers and the chattering multiplier), :mod:`~jaxsmc.tuner.run` (:class:`Run`,
 a run's context and training gradient), :mod:`~jaxsmc.tuner.loop` (the optimiser, :class:`TrainState`,
-:func:`train_step` and :func:`train`), :mod:`~jaxsmc.tuner.baselines` (the CMA-ES and TPE baselines) and
+:func:`train_step` and :func:`train`), :mod:`~jaxsmc.tuner.baselines` (the CMA-ES and TPE baselines),
+:mod:`~jaxsmc.tuner.robust_es` (the CMA-ES min-max, :func:`cmaes_minmax`) and
 :mod:`~jaxsmc.tuner.report` (the held-out comparison, gains file and report).
 """
 
@@ -23,6 +24,7 @@ from .loop import (
     train_step,
 )
 from .report import gains_toml, heldout, heldout_markdown, report_markdown
+from .robust_es import cmaes_minmax
 from .run import Run
 
 __all__ = [
@@ -37,6 +39,7 @@ __all__ = [
     "better",
     "chatter_estimate",
     "cmaes_baseline",
+    "cmaes_minmax",
     "default_config",
     "dual_step",
     "gain_values",

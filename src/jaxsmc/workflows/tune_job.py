@@ -21,7 +21,7 @@ from ..tuner.baselines import run_baseline
 from ..tuner.config import base_raw
 from ..tuner.loop import gain_values, train
 from ..tuner.report import gains_toml, heldout, heldout_markdown, report_markdown
-from ..tuner.robust_es import search
+from ..tuner.robust_es import cmaes_minmax
 from ..tuner.run import Run
 from . import experiment
 from .single import paper_figures
@@ -69,7 +69,7 @@ def run_tune(
             f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devs)} device(s)"
         )
         es_minmax = tc["robust"]["method"] == "cmaes"
-        res = (search if es_minmax else train)(run, work, resume=resume, progress=progress)
+        res = (cmaes_minmax if es_minmax else train)(run, work, resume=resume, progress=progress)
         # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
         start = (
             ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
