@@ -51,6 +51,10 @@ def test_cvar_at_the_quantile_is_the_mean_of_the_tail_and_weights_only_the_tail(
         ({"popsize": 1}, "robust.popsize: 0 (CMA's default) or at least 2"),
         ({"attack_starts": 0}, "robust.attack_starts"),
         ({"penalty": -1.0}, "robust.penalty: must be >= 0"),
+        (
+            {"mode": "minmax", "method": "cmaes", "pool": 64, "attack_starts": 16, "attack_steps": 2},
+            "robust.pool: the CMA-ES search fills its pool from one attack of",
+        ),
     ],
 )
 def test_bad_robust_section_names_the_field(over, needle):

@@ -225,6 +225,11 @@ def validate(raw: dict) -> dict:
         raise ConfigError("robust.popsize: 0 (CMA's default) or at least 2, got 1")
     _num("robust.attack_starts", r["attack_starts"], 1, integer=True)
     _num("robust.penalty", r["penalty"], 0.0)
+    if r["method"] == "cmaes" and r["pool"] > r["attack_starts"] * r["attack_steps"]:
+        raise ConfigError(
+            f"robust.pool: the CMA-ES search fills its pool from one attack of robust.attack_starts x "
+            f"robust.attack_steps = {r['attack_starts'] * r['attack_steps']} points, got {r['pool']}"
+        )
     if r["mode"] == "minmax" or r["select"] == "attack":
         from ..robust.sets import load_set
 
