@@ -186,6 +186,23 @@ def start_u(run: Run, u_start: dict | None) -> dict:
     return {k: jnp.asarray(start.get(k, a), a.dtype) for k, a in run.u0.items()}
 
 
+def validate_gains(run: Run, u: dict) -> dict:
+    """The exact-controller validation of ``u`` (:meth:`Run.cost_of` on the ``val`` split at the
+    evaluation horizon), with ``worst`` (:func:`val_worst`) under ``robust.select = "attack"``."""
+    tc = run.tc
+    v = run.cost_of(u, "val", tc["scenarios"]["val"], tc["eval"]["T"])
+    return {**v, "worst": val_worst(run, u)} if tc["robust"]["select"] == "attack" else v
+
+
+def selection_limit(tc: dict, v0: dict) -> float | None:
+    """The validation cost limit of the robust selection (``robust.slack`` times the starting
+    gains' validation ``v0``; inf without slack), or None under the nominal selection."""
+    if tc["robust"]["select"] != "attack":
+        return None
+    slack = tc["robust"]["slack"]
+    return slack * v0["total"] if slack else math.inf
+
+
 def _lists(u: dict) -> dict:
     return {k: np.asarray(a).tolist() for k, a in u.items()}
 
@@ -224,28 +241,19 @@ def train(
         state = _restore(ck, state)
         run.log(f"resuming at step {state.step} from {ck}")
     t0 = time.perf_counter() - (state.history[-1]["wall_s"] if state.history else 0.0)
-    n_val = tc["scenarios"]["val"]
-    T_eval = tc["eval"]["T"]
     on_attack = tc["robust"]["select"] == "attack"
-
-    def validate(u):
-        v = run.cost_of(u, "val", n_val, T_eval)
-        return {**v, "worst": val_worst(run, u)} if on_attack else v
-
     limit = None
     if state.best is None or on_attack:  # the starting gains are the first candidate
-        v0 = validate(u0)
+        v0 = validate_gains(run, u0)
         if state.best is None:
             state = state._replace(best={"step": 0, "val": v0, "u": _lists(u0)})
-        if on_attack:
-            slack = tc["robust"]["slack"]
-            limit = slack * v0["total"] if slack else math.inf
+        limit = selection_limit(tc, v0)
     while state.step < o["steps"]:
         loss, terms, g = run.value_and_grad(state.u, state.step, state.w_chatter)
         state, row = train_step(state, Gradient(run.horizon(state.step), loss, terms, g), opt)
         step = state.step
         if step % o["val_every"] == 0 or step == o["steps"]:
-            v = validate(state.u)
+            v = validate_gains(run, state.u)
             state, row = after_validation(state, v, row, tc, dtypes, limit)
             if row["rolled_back"]:
                 best = state.best

@@ -60,8 +60,17 @@ from ..robust import attack as A
 from ..robust import sets as Z
 from . import reparam as R
 from .cost import better, make_cost
-from .loop import HISTORY, TERMS, _write_history, gain_values, start_u, write_gains_history
-from .robust import _named_cost, _scale, val_worst
+from .loop import (
+    HISTORY,
+    TERMS,
+    _write_history,
+    gain_values,
+    selection_limit,
+    start_u,
+    validate_gains,
+    write_gains_history,
+)
+from .robust import _named_cost, _scale
 from .run import Run
 
 POOL_SEED = 4242
@@ -104,13 +113,9 @@ def merge_pool(pool: Z.Point, costs, new: Z.Point) -> Z.Point:
     )
 
 
-def _take(p: Z.Point, n: int) -> Z.Point:
-    return jax.tree.map(lambda a: np.asarray(a)[..., :n], p)
-
-
 class _Problem:
-    """The compiled pieces of one search: the pool's scorer, the refresh attack, the training
-    terms and the validation."""
+    """The compiled pieces of one search: the pool's scorer, the refresh attack and the training
+    terms."""
 
     def __init__(self, run: Run):
         tc, r = run.tc, run.tc["robust"]
@@ -139,15 +144,10 @@ class _Problem:
         worst, _ = A.gradient_attack(
             ctx, self.run.tc["robust"]["attack_steps"] * ctx.starts, seed=seed, keep=n
         )
-        return _take(worst.points, n)
+        return worst.points  # n of them: the config holds pool <= attack_starts x attack_steps
 
     def train_terms(self, u) -> dict:
         return self.run.cost_of(u, "train", self.batch, self.T)
-
-    def validate(self, u) -> dict:
-        tc = self.run.tc
-        v = self.run.cost_of(u, "val", tc["scenarios"]["val"], self.T)
-        return {**v, "worst": val_worst(self.run, u)} if tc["robust"]["select"] == "attack" else v
 
 
 def cmaes_minmax(
@@ -167,8 +167,6 @@ def cmaes_minmax(
     prob = _Problem(run)
     flat0, unravel = jax.flatten_util.ravel_pytree(u0)
     to_u = lambda x: unravel(jnp.asarray(x, flat0.dtype))  # noqa: E731
-    limit_of = lambda v: r["slack"] * v["total"] if r["slack"] else math.inf  # noqa: E731
-    on_attack = r["select"] == "attack"
     ck = Path(out) / "checkpoint.npz"
     if resume and ck.exists():
         st = _restore(ck)
@@ -182,7 +180,7 @@ def cmaes_minmax(
         )
         pool = prob.attack(u0, 0, prob.size)
         t = prob.train_terms(u0)
-        v0 = prob.validate(u0)
+        v0 = validate_gains(run, u0)
         st = {
             "generation": 0,
             "es": es,
@@ -195,7 +193,7 @@ def cmaes_minmax(
             "gains_history": [],
         }
     es, pool = st["es"], st["pool"]
-    limit = limit_of(st["v0"]) if on_attack else None
+    limit = selection_limit(tc, st["v0"])
     cap = tc["cost"]["chatter_cap"]
     t0 = time.perf_counter() - (st["history"][-1]["wall_s"] if st["history"] else 0.0)
     for g in range(st["generation"] + 1, o["steps"] + 1):
@@ -231,7 +229,7 @@ def cmaes_minmax(
             sigma=float(es.sigma),
         )
         if g % o["val_every"] == 0 or g == o["steps"]:
-            v = prob.validate(mean)
+            v = validate_gains(run, mean)
             row.update(
                 val_total=v["total"],
                 val_tracking=v["tracking"],
