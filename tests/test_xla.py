@@ -126,3 +126,81 @@ def test_rollout_gradient_is_the_same_with_and_without_the_hand_vjp(paper_raw):
     assert float(v1) == float(v0)
     np.testing.assert_allclose(np.asarray(g1), np.asarray(g0), rtol=1e-10, atol=0)
     assert np.all(np.asarray(g1) != 0.0)
+
+
+def _desaturation_inputs(kind, rng, n):
+    """Allocation parts ``(mean, d, q)`` of ``n`` commands: random ones, and the ties a rollout
+    meets (pure roll: two rotors share each extreme of d; hover: all four, no yaw)."""
+    mean = rng.uniform(-2.0, 14.0, n)
+    if kind == "random":
+        d, q = [rng.normal(0.0, 4.0, n) for _ in range(4)], rng.normal(0.0, 3.0, n)
+    elif kind == "roll":
+        a = rng.normal(0.0, 6.0, n)
+        d, q = [a, -a, -a, a], np.where(rng.random(n) < 0.3, 0.0, rng.normal(0.0, 3.0, n))
+    else:
+        d, q = [np.zeros(n)] * 4, np.zeros(n)
+    return jnp.asarray(mean), [jnp.asarray(v) for v in d], jnp.asarray(q)
+
+
+def _desaturation_loss(core, *args):
+    """Value and gradient (every input) of a nonlinear function of every output of ``core``."""
+
+    def f(mean, d, q, lo, hi):
+        T, c, f_, alpha = core(mean, d, q, lo, hi)
+        rot = sum((i + 1.0) * jnp.sin(t) for i, t in enumerate(T))
+        return jnp.sum(rot + 3.0 * c**2 + 5.0 * jnp.cos(f_) + 7.0 * alpha * mean)
+
+    return jax.value_and_grad(f, argnums=(0, 1, 2, 3, 4))(*args)
+
+
+def test_sequential_desaturation_backward_equals_autodiff():
+    """The hand-written VJP of the sequential desaturation (jaxsmc._xla.desaturation_vjp) equals
+    JAX's VJP of the plain scheme in every input, the thrust limits included (scalar and per
+    scenario), on random commands, saturated or not, and at the ties of pure roll and hover."""
+    from jaxsmc._xla import desaturation_vjp
+    from jaxsmc.dynamics import rotors
+
+    rng = np.random.default_rng(0)
+    n = 4000
+    limits = (
+        (jnp.asarray(0.12), jnp.asarray(12.25)),
+        (jnp.asarray(rng.uniform(0.0, 1.0, n)), jnp.asarray(rng.uniform(6.0, 14.0, n))),
+    )
+    for kind in ("random", "roll", "hover"):
+        mean, d, q = _desaturation_inputs(kind, rng, n)
+        for lo, hi in limits:
+            v, g = _desaturation_loss(desaturation_vjp.sequential, mean, d, q, lo, hi)
+            v_ref, g_ref = _desaturation_loss(rotors.sequential, mean, d, q, lo, hi)
+            assert float(v) == float(v_ref)
+            for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_ref)):
+                np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
+        if kind == "random":  # the three pieces of the scheme are all visited
+            T, c, f_, alpha = rotors.sequential(mean, d, q, *limits[0])
+            assert np.any(np.asarray(f_) < 1) and np.any(np.asarray(c) != np.asarray(mean))
+            assert np.any(np.asarray(alpha) < 1) and np.any(np.asarray(alpha) == 1)
+
+
+def test_rotor_rollout_gradient_is_the_same_with_and_without_the_hand_vjps():
+    """paper-rotors with the paper gains (the rotors saturate from t = 0): the adjoint's hand_vjp
+    switch (hand-written backward passes of the plant and of the sequential desaturation) changes
+    no value and no derivative of a whole rollout, and forward mode agrees with both."""
+    from jaxsmc.sim.adjoint import Checkpointed, ForwardMode
+
+    raw = jaxsmc.load("paper-rotors", overrides=["sim.T=0.2"], gains_file="tuning/gains/paper.toml")
+    cfg = jaxsmc.build(raw, np.float64)
+    sat = jaxsmc.rollout(cfg).traj
+    assert np.any(np.asarray(sat.actuator["saturated"]))
+
+    def cost(lam1, adjoint):
+        c = cfg.__class__(**{**cfg.__dict__, "gains": cfg.gains.replace(lam1=lam1)})
+        m = jaxsmc.rollout(c, store=False, adjoint=adjoint).metrics
+        return jnp.sum(m.ise) + 1e-4 * jnp.sum(m.tv_rate)
+
+    v1, g1 = jax.value_and_grad(cost)(cfg.gains.lam1, Checkpointed(segment=20, hand_vjp=True))
+    v0, g0 = jax.value_and_grad(cost)(cfg.gains.lam1, Checkpointed(segment=20, hand_vjp=False))
+    assert float(v1) == float(v0)
+    np.testing.assert_allclose(np.asarray(g1), np.asarray(g0), rtol=1e-9, atol=0)
+    assert np.all(np.asarray(g1) != 0.0)
+    e = jnp.zeros(6).at[3].set(1.0)
+    _, jvp = jax.jvp(lambda v: cost(v, ForwardMode()), (cfg.gains.lam1,), (e,))
+    np.testing.assert_allclose(float(jvp), float(g1[3]), rtol=1e-9)

@@ -46,11 +46,14 @@ def _sig_jvp(primals, tangents):
     log = jnp.log(safe)
     p = jnp.where(nz, jnp.exp(a * log), 0.0)
     y = p * jnp.sign(x)
-    t = jnp.zeros_like(y)
+    # the tangent's terms, only those of nonzero tangents: a zero array started with would be
+    # kept for the backward pass as a residual of every call
+    terms = []
     if not isinstance(dx, SymbolicZero):
-        t = t + jnp.where(nz, a * p / safe, 0.0) * dx
+        terms.append(jnp.where(nz, a * p / safe, 0.0) * dx)
     if not isinstance(da, SymbolicZero):
-        t = t + (y * log) * da
+        terms.append((y * log) * da)
+    t = functools.reduce(jnp.add, terms) if terms else jnp.zeros_like(y)
     return y, t
 
 

@@ -34,7 +34,9 @@ def _rhs(x, U, d, coef):
 
 def _fwd(x, U, d, coef):
     sin, cos = trig(x)
-    return rhs(x, U, d, coef, sin, cos), (x, U, sin, cos, coef)
+    # the state, sines and cosines kept as one array: one kernel writes them into the gradient's
+    # residual stack, where three arrays took three (docs/performance.md)
+    return rhs(x, U, d, coef, sin, cos), (jnp.concatenate([x, sin, cos]), U, coef)
 
 
 def _interleave(even, odd):
@@ -61,7 +63,8 @@ def _bwd(res, G):
     :math:`\bar U_1 = \bar T/m`, :math:`\bar\phi = T\,g_{xyz}\cdot \partial_\phi R` (likewise θ, ψ),
     and the velocity and rate cotangents from the drag and coupling terms; the even rows of ``G``
     (cotangents of the position and angle derivatives) add to the velocity and rate cotangents."""
-    x, U, sin, cos, coef = res
+    packed, U, coef = res
+    x, sin, cos = jnp.split(packed, [12, 15])
     m, g, Or, a, b, c, f = coef
     _, vx, _, vy, _, vz, _, dphi, _, dth, _, dpsi = jnp.unstack(x)
     (sphi, sth, spsi), (cphi, cth, cpsi) = jnp.unstack(sin), jnp.unstack(cos)

@@ -11,7 +11,10 @@ program) with pure functions, in the ``init`` / ``step`` style of brax and MJX::
 ``u`` the command handed to the actuator, ``signals`` a dict of named arrays ``(n, *batch)``: at
 least ``"e"``, the tracking errors of the six channels :math:`(x, y, z, \phi, \theta, \psi)` that
 the metrics read; sliding-mode controllers add ``"S"`` and ``"zeta1"``. The names in
-``ctrl.logged`` are kept in a stored trajectory. ``adaptive_gains(cs)`` returns the adaptive gains
+``ctrl.logged`` are kept in a stored trajectory. A controller that has already prepared its
+command for the actuator (a saturation-aware one, to see the realised input:
+:meth:`Limits.prepare`) returns it as ``"actuator_cmd"``; the rollout then does not prepare it
+again. ``adaptive_gains(cs)`` returns the adaptive gains
 ``(6, *batch)`` the metrics report at the end of a rollout (zeros for a controller without any).
 
 Configuration: ``fields`` (the ``[controller]`` keys besides ``kind``, a dict of
@@ -119,6 +122,16 @@ class Limits:
 
     def realize(self, U, ops):
         return self.actuator.realize(U, self.act_params, ops)
+
+    def prepare(self, U, ops):
+        """``(cmd, U_bar)``: what the actuator makes of ``U`` (its ``prepare``; None for an
+        actuator without one) and the input ``U`` settles to, from one allocation where the
+        actuator offers ``prepare_realized``. A controller returns ``cmd`` as
+        ``signals["actuator_cmd"]``, and the rollout hands it to the actuator as it is."""
+        both = getattr(self.actuator, "prepare_realized", None)
+        if both is not None:
+            return both(U, self.act_params, ops)
+        return None, self.realize(U, ops)
 
 
 def limits_of(cfg, tilt_max_deg: float, enabled: bool):

@@ -254,8 +254,9 @@ class SlidingMode:
 
         dst_p = self._sw.deriv(S_p, st_p, g_p, ops.group(0, 3))
         dst_a = self._sw.deriv(S_a, st_a, g_a, ops.group(3, 6))
+        prepared = None
         if lim is not None and self.anti_windup != "off":
-            U_bar = lim.realize(U, ops)
+            prepared, U_bar = lim.prepare(U, ops)
             U1_bar, torque_bar = jnp.split(U_bar, [1])
             excess_p = (u_lim * (U1_bar[0] / U1) - u) / p.m
             excess_a = (torque_bar - U[1:]) * p.f
@@ -271,6 +272,8 @@ class SlidingMode:
             filt_rate=cs.filt_rate + dt * filt_acc,
         )
         signals = dict(e=cat(e_p, e_a), de=cat(de_p, de_a), S=cat(S_p, S_a), zeta1=cs.zeta1, att_cmd=cmd)
+        if prepared is not None:  # the actuator's command, prepared once (base.Limits.prepare)
+            signals["actuator_cmd"] = prepared
         return U, nxt, signals
 
     def _anti_windup(self, excess, dsurf, dst):

@@ -19,6 +19,8 @@ Optionally:
   (the rotors set :math:`\Omega_r` of eq. 1);
 * ``realize(u, params, ops) -> u``: the input the actuator settles to for a held command, with its
   limits (no lag): what a saturation-aware controller compares its command with;
+* ``prepare_realized(u, params, ops) -> (cmd, u)``: ``prepare`` and ``realize`` from one
+  allocation (a saturation-aware controller needs both; see :class:`jaxsmc.control.base.Limits`);
 * ``fields``, ``field_defaults``, ``validate(section, raw)``, ``from_config(section)`` and
   ``build_params(section, dtype)``: its ``[actuator]`` keys, their checks, the static instance and
   the ``actuator_params`` pytree.
@@ -34,6 +36,7 @@ import numpy as np
 
 from .. import registry
 from .._schema import ConfigError, Field, nonneg, pos
+from .._xla import desaturation_vjp
 from . import rotors as R
 
 
@@ -75,6 +78,17 @@ class Rotors:
     layout: str = "x"
     desaturation: str = "sequential"
     lag: bool = True
+    hand_vjp: bool = False  # set by the adjoint (jaxsmc.sim.adjoint), not by a config
+
+    def with_hand_vjp(self) -> Rotors:
+        """The same actuator, differentiated through the hand-written backward pass of the
+        sequential desaturation (:mod:`jaxsmc._xla.desaturation_vjp`)."""
+        return dataclasses.replace(self, hand_vjp=True)
+
+    @property
+    def _core(self):
+        """The sequential scheme's core with its hand-written backward pass, or None (plain)."""
+        return desaturation_vjp.sequential if self.hand_vjp and self.desaturation == "sequential" else None
 
     name = "rotors"
     fields = {
@@ -124,12 +138,18 @@ class Rotors:
         return R.RotorParams(**{k: np.asarray(section[k], dtype) for k in names})
 
     def realize(self, u, p, ops=None):
-        return R.realized(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
+        return self.prepare_realized(u, p, ops)[1]
 
     def prepare(self, u, p, ops=None):
         """Speed commands ``omega_cmd (4, *batch)`` and the ``saturated`` flag of a command."""
-        T, saturated = R.desaturate_flagged(u, self.desaturation, self.layout, p, ops=ops or R.EXACT)
-        return {"omega_cmd": R.speeds(T, p), "saturated": saturated}
+        return self.prepare_realized(u, p, ops)[0]
+
+    def prepare_realized(self, u, p, ops=None):
+        """:meth:`prepare` and :meth:`realize` of one command, from one desaturation."""
+        T, saturated, wrench = R.desaturate_all(
+            u, self.desaturation, self.layout, p, ops=ops or R.EXACT, core=self._core
+        )
+        return {"omega_cmd": R.speeds(T, p), "saturated": saturated}, wrench
 
     def init(self, u, p):
         return self.prepare(u, p)["omega_cmd"]

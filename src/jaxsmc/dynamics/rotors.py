@@ -153,22 +153,28 @@ def desaturate(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops 
     return desaturate_flagged(U, scheme, layout, p, spin, ops)[0]
 
 
-def desaturate_flagged(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT):
+def desaturate_flagged(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT, core=None):
     """:func:`desaturate` and whether it had to change the command, ``(T (4, *batch), (*batch) bool)``."""
-    T, saturated, _ = _desaturate(U, scheme, layout, p, spin, ops)
-    return T, saturated
+    return desaturate_all(U, scheme, layout, p, spin, ops, core)[:2]
 
 
-def realized(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT) -> jax.Array:
+def realized(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT, core=None):
     """The wrench :math:`M\\,T` of the desaturated thrusts, ``(4, *batch)``. For ``sequential`` it is
     read off the scheme's steps, :math:`(4c, f U_2, f U_3, \alpha U_4)` (the roll/pitch scale
     :math:`f`, collective :math:`c`, yaw share :math:`\alpha`), which the mixer of its thrusts gives
     up to rounding."""
-    T, _, wrench = _desaturate(U, scheme, layout, p, spin, ops)
-    return mix(T, layout, p, spin) if wrench is None else wrench
+    return desaturate_all(U, scheme, layout, p, spin, ops, core)[2]
 
 
-def _desaturate(U, scheme, layout, p, spin, ops):
+def desaturate_all(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: Ops = EXACT, core=None):
+    """``(T, saturated, wrench)`` of :func:`desaturate_flagged` and :func:`realized` at once;
+    ``core`` replaces :func:`sequential` (the same function with another derivative,
+    :mod:`jaxsmc._xla.desaturation_vjp`)."""
+    T, saturated, wrench = _desaturate(U, scheme, layout, p, spin, ops, core)
+    return T, saturated, mix(T, layout, p, spin) if wrench is None else wrench
+
+
+def _desaturate(U, scheme, layout, p, spin, ops, core=None):
     """``(T, saturated, wrench or None)``."""
     lo, hi = p.T_min, p.T_max
     lo4, hi4 = (jnp.broadcast_to(v, U.shape[1:]) for v in (lo, hi))
@@ -186,6 +192,20 @@ def _desaturate(U, scheme, layout, p, spin, ops):
     # the rotors), yaw part y_i = s_i q, q = U4 / (4 kappa), the same size on every rotor
     mean = cols[0][0]
     d = [cols[1][i] + cols[2][i] for i in range(4)]
+    q = cols[3][0] * spin[0]  # U4 / (4 kappa)
+    T, c, f, alpha = (sequential if core is None else core)(mean, d, q, lo, hi, spin)
+    over = _max4(d) - _min4(d) > hi - lo
+    U1, U2, U3, U4 = jnp.unstack(U)
+    wrench = jnp.stack([4.0 * c, U2 * f, U3 * f, U4 * alpha])
+    return clip(T), over | (c != mean) | (alpha < 1), wrench
+
+
+def sequential(mean, d, q, lo, hi, spin=SPIN):
+    r"""The sequential scheme on the allocation's parts: collective :math:`c_0` = ``mean``
+    (:math:`U_1/4`), roll/pitch part ``d`` (four arrays, zero mean), yaw size ``q``
+    (:math:`U_4/4\kappa`), thrust limits ``lo``, ``hi``. Returns the thrusts before the final
+    clip (four arrays), the collective :math:`c`, the roll/pitch scale :math:`f` and the yaw share
+    :math:`\alpha` (see :func:`desaturate`)."""
     d_hi, d_lo = _max4(d), _min4(d)
     room = hi - lo
     over = d_hi - d_lo > room
@@ -194,7 +214,6 @@ def _desaturate(U, scheme, layout, p, spin, ops):
     d_hi, d_lo = jnp.where(over, d_hi * shrink, d_hi), jnp.where(over, d_lo * shrink, d_lo)
     c = jnp.clip(mean, lo - d_lo, hi - d_hi)  # the least change of thrust that fits
     T = [c + v for v in d]
-    q = cols[3][0] * spin[0]  # U4 / (4 kappa)
     up = [i for i in range(4) if spin[i] > 0]
     down = [i for i in range(4) if spin[i] < 0]
     # headroom of the rotors the yaw part raises and lowers, for either sign of q
@@ -205,10 +224,7 @@ def _desaturate(U, scheme, layout, p, spin, ops):
     alpha = jnp.where(size > 0, share, 1.0)
     yaw = alpha * q
     T = [t + s * yaw for t, s in zip(T, spin)]
-    U1, U2, U3, U4 = jnp.unstack(U)
-    f = jnp.where(over, shrink, 1.0)
-    wrench = jnp.stack([4.0 * c, U2 * f, U3 * f, U4 * alpha])
-    return clip(T), over | (c != mean) | (alpha < 1), wrench
+    return T, c, jnp.where(over, shrink, 1.0), alpha
 
 
 def speeds(T, p: RotorParams) -> jax.Array:

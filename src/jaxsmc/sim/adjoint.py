@@ -11,8 +11,9 @@ diffrax's ``adjoint=``. It changes no value, only what a derivative of the rollo
   passes (custom VJPs) are off, since forward mode cannot go through them.
 
 ``hand_vjp`` (``Direct`` and ``Checkpointed``): reverse mode through the stages' hand-written
-backward passes where they have one (the quadrotor's eq. 1, :mod:`jaxsmc._xla.quadrotor_vjp`);
-off, JAX differentiates the plain functions. Values are the same either way.
+backward passes where they have one (the quadrotor's eq. 1, :mod:`jaxsmc._xla.quadrotor_vjp`; the
+rotors' sequential desaturation, :mod:`jaxsmc._xla.desaturation_vjp`); off, JAX differentiates
+the plain functions. Values are the same either way.
 """
 
 from __future__ import annotations
@@ -32,6 +33,10 @@ class Direct:
     def plant_rhs(self, plant):
         """The plant's right-hand side this adjoint differentiates."""
         return plant.vjp_rhs if self.hand_vjp and hasattr(plant, "vjp_rhs") else plant.rhs
+
+    def actuator(self, act):
+        """The actuator this adjoint differentiates (its ``with_hand_vjp`` variant, if any)."""
+        return act.with_hand_vjp() if self.hand_vjp and hasattr(act, "with_hand_vjp") else act
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

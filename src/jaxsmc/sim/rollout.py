@@ -33,6 +33,7 @@ the batch as the minor axis of every array (see :func:`jaxsmc.batch.stack`). ``j
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from typing import Any, NamedTuple
@@ -141,9 +142,12 @@ def _delayed(cfg: Config, buf, seen):
     return buf[0], jnp.concatenate([buf[1:], seen[None]])
 
 
-def _prepare(cfg: Config, u):
-    """What the actuator makes of a held command, once a sample (its optional ``prepare``; the
-    command itself without one)."""
+def _prepare(cfg: Config, u, signals):
+    """What the actuator makes of a held command, once a sample: the controller's own preparation
+    if it made one (``signals["actuator_cmd"]``, one allocation for both), else the actuator's
+    optional ``prepare``; the command itself without one."""
+    if "actuator_cmd" in signals:
+        return signals["actuator_cmd"]
     prepare = getattr(cfg.actuator, "prepare", None)
     return u if prepare is None else prepare(u, cfg.actuator_params, cfg.ops)
 
@@ -203,6 +207,9 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments);
     with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``."""
     adjoint = Direct() if adjoint is None else adjoint
+    act = adjoint.actuator(cfg.actuator)
+    if act is not cfg.actuator:  # the controller's limits see the same actuator
+        cfg = dataclasses.replace(cfg, actuator=act)
     dt = cfg.sim.dt
     ctrl, act, plant = cfg.controller, cfg.actuator, cfg.model
     integrate = INTEGRATORS[cfg.sim.integrator]
@@ -237,7 +244,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         )
         # what the actuator makes of the held command, once a sample (the rotors: allocation,
         # desaturation, speed commands); its sub-steps only integrate its memory
-        cmd = _prepare(cfg, u_cmd)
+        cmd = _prepare(cfg, u_cmd, sig)
         x, act_state, U, act_info = plant_step(c.x, c.act, cmd, t, c.dist)
         _check_stages(cfg, u_cmd, sig, U)
         if 1 < n_sub <= UNROLL:  # a few sub-steps: unrolled (measured faster than a loop)
@@ -297,7 +304,7 @@ def init_carry(cfg: Config) -> Carry:
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
     act_state = act.init(u0, cfg.actuator_params)
     h = cfg.sim.dt / cfg.sim.substeps
-    U0, _, act_info = act.step(act_state, _prepare(cfg, u0), cfg.actuator_params, h, cfg.ops)
+    U0, _, act_info = act.step(act_state, _prepare(cfg, u0, sig), cfg.actuator_params, h, cfg.ops)
     d = cfg.sim.delay
     carry = Carry(
         x=cfg.x0,
