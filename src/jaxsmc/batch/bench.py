@@ -47,12 +47,21 @@ def _peak_bytes(compiled) -> int | None:
 
 
 def run(
-    raw: dict, batches, dtypes, modes, devices, repeats=2, log=print, tile: int = E.TILE, segment: int = 0
+    raw: dict,
+    batches,
+    dtypes,
+    modes,
+    devices,
+    repeats=2,
+    log=print,
+    tile: int | None = None,
+    segment: int = 0,
 ) -> list[dict]:
     """One row per (dtype, batch, mode); each row has rate (scenario-steps/s), run and compile
-    seconds, peak bytes, devices, tile and (gradient rows) checkpoint segment used."""
+    seconds, peak bytes, devices, tile and (gradient rows) checkpoint segment used. ``tile`` (both
+    modes; default each mode's own: ``evaluate.TILE`` forward, ``evaluate.GRAD_TILE`` gradient)."""
     steps = build(raw, np.float32).sim.n_steps
-    if tile < 1:
+    if tile is not None and tile < 1:
         raise ConfigError(f"--tile must be positive, got {tile}")
     if segment < 0 or (segment and steps % segment):
         raise ConfigError(
@@ -72,8 +81,9 @@ def run(
                 devs = devices[: max(1, min(len(devices), B))]
                 Bp = math.ceil(B / len(devs)) * len(devs)
                 sc = S.sample(S.split_key(0, "test"), spec, Bp)
-                t_dev = E._tile(Bp // len(devs), tile)  # the tile each device runs
                 for mode in modes:
+                    own = E.TILE if mode == "forward" else E.GRAD_TILE
+                    t_dev = E._tile(Bp // len(devs), own if tile is None else tile)  # per device
                     if mode == "forward":
                         fn = E.make_evaluator(cfg, sc, devs, tile=t_dev)
                     else:

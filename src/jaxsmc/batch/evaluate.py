@@ -125,6 +125,13 @@ stays in the core's cache: on a 2-core CPU, float32, 4096 scenarios run at 1.0e7
 as one block of 2048 per device and at about 1.5e7 in tiles of 512 (``jaxsmc bench``)."""
 
 
+GRAD_TILE = 256
+"""The tile of :func:`make_value_and_grad`. Reverse mode keeps every step's intermediates of a
+checkpoint segment, so its working set per tile is a segment's worth of them; at half the
+evaluator's tile the gradient ran 1–6 % faster in four interleaved runs on paper-rotors, 4096 × 2 s
+(docs/airframes.md), and the forward is fastest at 512."""
+
+
 def _tile(n_local: int, tile: int) -> int:
     """The largest divisor of ``n_local`` not above ``tile``."""
     return max(d for d in range(1, min(tile, n_local) + 1) if n_local % d == 0)
@@ -262,7 +269,7 @@ def make_value_and_grad(
     devices,
     cost: Callable,
     checkpoint: int | None = 0,
-    tile: int = TILE,
+    tile: int = GRAD_TILE,
     has_aux: bool = False,
     n_args: int = 0,
     wrt: tuple[str, ...] = ("gains", "wn"),

@@ -265,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="scenarios rolled out together on one device, both modes (default: the evaluator's tile)",
+        help="scenarios rolled out together on one device, both modes (default: 512 forward, 256 gradient)",
     )
     p.add_argument(
         "--segment",
