@@ -184,8 +184,12 @@ def test_rotor_rollout_gradient_is_the_same_with_and_without_the_hand_vjps():
     """paper-rotors with the paper gains (the rotors saturate from t = 0): the adjoint's hand_vjp
     switch (hand-written backward passes of the plant and of the sequential desaturation) changes
     no value and no derivative of a whole rollout, and forward mode agrees with both."""
+    from jaxsmc.dynamics.actuators import Rotors
     from jaxsmc.sim.adjoint import Checkpointed, ForwardMode
 
+    # the adjoint sets the switch either way, whatever the config's actuator had
+    assert ForwardMode().actuator(Rotors().with_hand_vjp()).hand_vjp is False
+    assert Checkpointed().actuator(Rotors()).hand_vjp is True
     raw = jaxsmc.load("paper-rotors", overrides=["sim.T=0.2"], gains_file="tuning/gains/paper.toml")
     cfg = jaxsmc.build(raw, np.float64)
     sat = jaxsmc.rollout(cfg).traj

@@ -10,7 +10,9 @@ rows does not fuse on XLA:CPU), and applies them. Ties are split as JAX splits t
 (:math:`\partial \max(x, y)/\partial x = 1` where :math:`x > y`, :math:`\tfrac12` where
 :math:`x = y`), so the derivative is JAX's, tested equal (``tests/test_xla.py``). Forward mode
 (``jax.jvp``) cannot go through a custom VJP: the adjoint's ``hand_vjp=False`` selects the plain
-function.
+function. For finite inputs of one batch shape (the limits may be scalars), as the rotors'
+allocation passes them: the backward pass multiplies by masks where JAX's selects, so a NaN input
+spreads further than in JAX's.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ from .tactics import vary_like
 def sequential(mean, d, q, lo, hi, spin=SPIN):
     """:func:`jaxsmc.dynamics.rotors.sequential` with the hand-written backward pass."""
     args = (mean, tuple(d), q, lo, hi)
-    return _core(tuple(spin), *vary_like(args, args))
+    T, c, f, alpha = _core(tuple(spin), *vary_like(args, args))
+    return list(T), c, f, alpha
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(0,))

@@ -13,8 +13,9 @@ least ``"e"``, the tracking errors of the six channels :math:`(x, y, z, \phi, \t
 the metrics read; sliding-mode controllers add ``"S"`` and ``"zeta1"``. The names in
 ``ctrl.logged`` are kept in a stored trajectory. A controller that has already prepared its
 command for the actuator (a saturation-aware one, to see the realised input:
-:meth:`Limits.prepare`) returns it as ``"actuator_cmd"``; the rollout then does not prepare it
-again. ``adaptive_gains(cs)`` returns the adaptive gains
+:meth:`Limits.prepare`) returns it as ``"actuator_cmd"`` (the actuator's command pytree, not an
+array; it must be what ``Limits.prepare`` made of the returned ``u``); the rollout then does not
+prepare it again. ``adaptive_gains(cs)`` returns the adaptive gains
 ``(6, *batch)`` the metrics report at the end of a rollout (zeros for a controller without any).
 
 Configuration: ``fields`` (the ``[controller]`` keys besides ``kind``, a dict of

@@ -228,8 +228,9 @@ class SlidingMode:
 
     def step(self, cs: ControllerState, x, t, ref, params: ControllerParams, dt, ops: Ops | None = None):
         """One sample: ``(U_k (4,), next memory, signals)``, all from values at step k; the
-        signals are ``e``, ``de``, ``S``, ``zeta1`` ``(6,)`` and the raw attitude command
-        ``att_cmd`` :math:`(\\phi_d, \\theta_d)` ``(2,)``."""
+        signals are ``e``, ``de``, ``S``, ``zeta1`` ``(6,)``, the raw attitude command
+        ``att_cmd`` :math:`(\\phi_d, \\theta_d)` ``(2,)`` and, with limits and anti-windup, the
+        actuator's command prepared from ``U_k`` (``actuator_cmd``, see :meth:`Limits.prepare`)."""
         ops = self.ops if ops is None else ops
         r, dr, ddr = reference(ref, t, x)
         p = params.plant

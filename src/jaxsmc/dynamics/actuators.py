@@ -63,7 +63,7 @@ class Ideal:
 class Rotors:
     r"""Four rotors behind a mixer (:mod:`jaxsmc.dynamics.rotors`).
 
-    Per plant step: the command :math:`(U_1, U_2, U_3, U_4)` is allocated to rotor thrusts and
+    Per controller sample: the command :math:`(U_1, U_2, U_3, U_4)` is allocated to rotor thrusts and
     desaturated (``desaturation``), giving speed commands :math:`\omega_{cmd} = \sqrt{T/k_f}`
     within :math:`[\omega_{min}, \omega_{max}]`; the plant receives the wrench of the current
     rotor speeds :math:`\omega_k` (held over the step) and :math:`\Omega_r(\omega_k)`; the speeds
@@ -80,10 +80,11 @@ class Rotors:
     lag: bool = True
     hand_vjp: bool = False  # set by the adjoint (jaxsmc.sim.adjoint), not by a config
 
-    def with_hand_vjp(self) -> Rotors:
+    def with_hand_vjp(self, on: bool = True) -> Rotors:
         """The same actuator, differentiated through the hand-written backward pass of the
-        sequential desaturation (:mod:`jaxsmc._xla.desaturation_vjp`)."""
-        return dataclasses.replace(self, hand_vjp=True)
+        sequential desaturation (:mod:`jaxsmc._xla.desaturation_vjp`), or (``on=False``) through
+        JAX's own derivative, which forward mode needs."""
+        return dataclasses.replace(self, hand_vjp=on)
 
     @property
     def _core(self):

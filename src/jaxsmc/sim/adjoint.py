@@ -35,8 +35,9 @@ class Direct:
         return plant.vjp_rhs if self.hand_vjp and hasattr(plant, "vjp_rhs") else plant.rhs
 
     def actuator(self, act):
-        """The actuator this adjoint differentiates (its ``with_hand_vjp`` variant, if any)."""
-        return act.with_hand_vjp() if self.hand_vjp and hasattr(act, "with_hand_vjp") else act
+        """The actuator this adjoint differentiates: its ``with_hand_vjp(on)`` variant, where it
+        has one (on or off as ``hand_vjp``)."""
+        return act.with_hand_vjp(self.hand_vjp) if hasattr(act, "with_hand_vjp") else act
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
