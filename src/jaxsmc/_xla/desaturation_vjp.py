@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from ..dynamics.rotors import SPIN
 from ..dynamics.rotors import sequential as _plain
-from .tactics import vary_like
+from .tactics import sum_to, vary_like
 
 
 def sequential(mean, d, q, lo, hi, spin=SPIN):
@@ -113,16 +113,6 @@ def _fwd(spin, mean, d, q, lo, hi):
     return _core(spin, mean, d, q, lo, hi), (_coefficients(spin, mean, list(d), q, lo, hi), lo, hi)
 
 
-def _sum_to(ct, like):
-    """``ct`` summed over the batch axes ``like`` was broadcast along."""
-    like = jnp.asarray(like)
-    if ct.shape == like.shape:
-        return ct
-    ct = jnp.sum(ct, axis=tuple(range(ct.ndim - like.ndim))) if ct.ndim > like.ndim else ct
-    axes = tuple(i for i, (n, k) in enumerate(zip(like.shape, ct.shape)) if n == 1 and k != 1)
-    return jnp.sum(ct, axis=axes, keepdims=True) if axes else ct
-
-
 def _bwd(spin, res, cts):
     r"""The derivative's linear map applied to the cotangents, from the scheme's end: yaw part
     :math:`s_i\alpha q`, yaw share, headrooms, the collective's clip :math:`[A, B]`, the
@@ -147,7 +137,7 @@ def _bwd(spin, res, cts):
     lo_ct = sel_ct * W_lo + A_ct - room_ct
     hi_d, lo_d = -B_ct * scale + spread_ct, -A_ct * scale - spread_ct
     d_ct = tuple(t * scale + hi_d * a + lo_d * b for t, a, b in zip(P_ct, w_hi, w_lo))
-    return c_tot * k_mean, d_ct, q_ct, _sum_to(lo_ct, lo), _sum_to(hi_ct, hi)
+    return c_tot * k_mean, d_ct, q_ct, sum_to(lo_ct, lo), sum_to(hi_ct, hi)
 
 
 _core.defvjp(_fwd, _bwd)

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from ..dynamics.quadrotor import PlantParams, coefficients, rhs, thrust_direction, trig
-from .tactics import vary_like
+from .tactics import sum_to, vary_like
 
 
 def dynamics(x: jax.Array, U: jax.Array, d: jax.Array, p: PlantParams) -> jax.Array:
@@ -46,14 +46,6 @@ def _interleave(even, odd):
     not fuse a concatenation of more than eight operands, so a twelve-row stack computed each row
     in a kernel of its own and copied the rows in another."""
     return jnp.stack([jnp.stack(even), jnp.stack(odd)], axis=1).reshape((2 * len(even),) + even[0].shape)
-
-
-def _sum_to(ct, like):
-    """``ct`` summed over the axes along which ``like`` was broadcast: leading axes it lacks, and
-    its size-1 axes."""
-    ct = jnp.sum(ct, axis=tuple(range(ct.ndim - like.ndim))) if ct.ndim > like.ndim else ct
-    axes = tuple(i for i, (n, k) in enumerate(zip(like.shape, ct.shape)) if n == 1 and k != 1)
-    return jnp.sum(ct, axis=axes, keepdims=True) if axes else ct
 
 
 def _bwd(res, G):
@@ -107,7 +99,7 @@ def _bwd(res, G):
         -jnp.stack([vx * gx, vy * gy, vz * gz, dphi * gp, dth * gq, dpsi * gr]),
         jnp.stack([U2 * gp, U3 * gq, U4 * gr]),
     )
-    return ct_x, ct_U, ct_d, tuple(_sum_to(ct, k) for ct, k in zip(ct_coef, coef))
+    return ct_x, ct_U, ct_d, tuple(sum_to(ct, k) for ct, k in zip(ct_coef, coef))
 
 
 _rhs.defvjp(_fwd, _bwd)

@@ -6,7 +6,9 @@ Each helper changes no value; each is tested equal to the plain expression it re
 * :func:`sincos`: sine and cosine in plain arithmetic XLA vectorises, computed once per argument;
 * :func:`cotangent_once`: the identity, whose cotangent XLA sums once instead of in every reader;
 * :func:`keep`: the divergence freeze ``where(valid, new, old)`` under ``jax.checkpoint``;
-* :func:`vary_like`: the ``shard_map`` varying-axes cast a scan carry needs.
+* :func:`vary_like`: the ``shard_map`` varying-axes cast a scan carry needs;
+* :func:`sum_to`: a cotangent summed back to its primal's shape (for the hand-written backward
+  passes of :mod:`jaxsmc._xla.quadrotor_vjp` and :mod:`jaxsmc._xla.desaturation_vjp`).
 """
 
 from __future__ import annotations
@@ -118,6 +120,14 @@ def _varying_axes(a) -> frozenset:
     t = jax.typeof(a)
     mat = getattr(t, "manual_axis_type", None)
     return frozenset(mat.varying) if mat is not None else frozenset(getattr(t, "vma", ()))
+
+
+def sum_to(ct, like):
+    """``ct`` summed over the axes along which ``like`` was broadcast: leading axes it lacks, and
+    its size-1 axes."""
+    ct = jnp.sum(ct, axis=tuple(range(ct.ndim - like.ndim))) if ct.ndim > like.ndim else ct
+    axes = tuple(i for i, (n, k) in enumerate(zip(like.shape, ct.shape)) if n == 1 and k != 1)
+    return jnp.sum(ct, axis=axes, keepdims=True) if axes else ct
 
 
 def vary_like(tree, ref):

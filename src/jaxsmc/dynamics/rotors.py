@@ -170,12 +170,6 @@ def desaturate_all(U, scheme: str, layout: str, p: RotorParams, spin=SPIN, ops: 
     """``(T, saturated, wrench)`` of :func:`desaturate_flagged` and :func:`realized` at once;
     ``core`` replaces :func:`sequential` (the same function with another derivative,
     :mod:`jaxsmc._xla.desaturation_vjp`)."""
-    T, saturated, wrench = _desaturate(U, scheme, layout, p, spin, ops, core)
-    return T, saturated, mix(T, layout, p, spin) if wrench is None else wrench
-
-
-def _desaturate(U, scheme, layout, p, spin, ops, core=None):
-    """``(T, saturated, wrench or None)``."""
     lo, hi = p.T_min, p.T_max
     lo4, hi4 = (jnp.broadcast_to(v, U.shape[1:]) for v in (lo, hi))
     clip = lambda T: ops.clip(jnp.stack(T), lo4, hi4)  # noqa: E731
@@ -185,7 +179,8 @@ def _desaturate(U, scheme, layout, p, spin, ops, core=None):
         if scheme == "crazyflie":
             excess = jnp.maximum(_max4(T) - hi, 0.0)
             T = [t - excess for t in T]
-        return clip(T), (_min4(T) < lo) | (_max4(T) > hi), None
+        T_in = clip(T)
+        return T_in, (_min4(T) < lo) | (_max4(T) > hi), mix(T_in, layout, p, spin)
     if scheme != "sequential":
         raise ValueError(f"unknown desaturation {scheme!r}; known: {', '.join(DESATURATIONS)}")
     # T_i = c + d_i + alpha y_i: collective c (U1/4 as commanded), roll/pitch part d (zero mean over

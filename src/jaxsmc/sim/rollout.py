@@ -208,7 +208,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``."""
     adjoint = Direct() if adjoint is None else adjoint
     act = adjoint.actuator(cfg.actuator)
-    if act is not cfg.actuator:  # the controller's limits see the same actuator
+    if act != cfg.actuator:  # the controller's limits see the same actuator
         cfg = dataclasses.replace(cfg, actuator=act)
     dt = cfg.sim.dt
     ctrl, act, plant = cfg.controller, cfg.actuator, cfg.model
