@@ -71,8 +71,9 @@ class Rotors:
     equal it at once without one. Memory: :math:`\omega` ``(4, *batch)``, started at the speeds
     of the first command (so a hover command starts in equilibrium).
 
-    Logged: ``omega_cmd``, ``omega`` (rad/s) and ``thrust`` (N) ``(4,)`` per step, and
-    ``saturated`` (the allocation had to change the command).
+    Logged: ``omega_cmd``, ``omega`` (rad/s), ``thrust`` (N) and ``domega`` (the speeds' mean
+    rate over the step, rad/s²) ``(4,)`` per step, and ``saturated`` (the allocation had to change
+    the command).
     """
 
     layout: str = "x"
@@ -162,7 +163,13 @@ class Rotors:
         thrust = p.kf * w * w
         U = R.mix(thrust, self.layout, p)
         w_next = R.lag(w, w_cmd, p, h) if self.lag else w_cmd
-        info = {"omega_cmd": w_cmd, "omega": w, "thrust": thrust, "saturated": cmd["saturated"]}
+        info = {
+            "omega_cmd": w_cmd,
+            "omega": w,
+            "thrust": thrust,
+            "saturated": cmd["saturated"],
+            "domega": (w_next - w) / h,
+        }
         return U, w_next, info
 
     @staticmethod
@@ -172,7 +179,12 @@ class Rotors:
 
     @staticmethod
     def feed(plant_params, info):
-        return dataclasses.replace(plant_params, Omega_r=R.Omega_r(info["omega"]))
+        r"""The plant parameters with the rotors' :math:`\Omega_r` over the step, and its rate
+        :math:`\dot\Omega_r` where the plant has one (the rigid body's spin-up reaction torque)."""
+        fed = {"Omega_r": R.Omega_r(info["omega"])}
+        if "dOmega_r" in {f.name for f in dataclasses.fields(plant_params)}:
+            fed["dOmega_r"] = R.Omega_r(info["domega"])
+        return dataclasses.replace(plant_params, **fed)
 
 
 registry.register_actuator(Ideal())

@@ -32,25 +32,9 @@ from .._pytree import pytree_dataclass
 from .._xla.tactics import sincos
 
 
-@pytree_dataclass
-class PlantParams:
-    """Physical parameters; every field is a leaf, so it can be perturbed per scenario or differentiated.
-
-    Attributes:
-        g: gravity, m/s².  m: mass, kg.
-        Jx, Jy, Jz: body inertias, kg m².  Jr: rotor inertia, kg m².
-        K: drag coefficients ``(Kx, Ky, Kz, Kphi, Ktheta, Kpsi)``, shape ``(6,)``.
-        Omega_r: rotor relative speed, rad/s (0 in the paper preset; kept so a rotor model can feed it).
-    """
-
-    g: jax.Array
-    m: jax.Array
-    Jx: jax.Array
-    Jy: jax.Array
-    Jz: jax.Array
-    Jr: jax.Array
-    K: jax.Array
-    Omega_r: jax.Array
+class Eq1Coefficients:
+    """The coefficients of eq. (1) from a parameter set with ``m``, ``Jx``, ``Jy``, ``Jz``, ``Jr``
+    and ``K`` (:class:`PlantParams`, and the rigid body's as the nominal model a controller takes)."""
 
     @property
     def a(self) -> jax.Array:
@@ -74,6 +58,27 @@ class PlantParams:
     def f(self) -> jax.Array:
         """Input gains :math:`(f_1, f_2, f_3) = (1/J_x, 1/J_y, 1/J_z)`, shape ``(3,)``."""
         return 1.0 / jnp.stack([self.Jx, self.Jy, self.Jz])
+
+
+@pytree_dataclass
+class PlantParams(Eq1Coefficients):
+    """Physical parameters; every field is a leaf, so it can be perturbed per scenario or differentiated.
+
+    Attributes:
+        g: gravity, m/s².  m: mass, kg.
+        Jx, Jy, Jz: body inertias, kg m².  Jr: rotor inertia, kg m².
+        K: drag coefficients ``(Kx, Ky, Kz, Kphi, Ktheta, Kpsi)``, shape ``(6,)``.
+        Omega_r: rotor relative speed, rad/s (0 in the paper preset; kept so a rotor model can feed it).
+    """
+
+    g: jax.Array
+    m: jax.Array
+    Jx: jax.Array
+    Jy: jax.Array
+    Jz: jax.Array
+    Jr: jax.Array
+    K: jax.Array
+    Omega_r: jax.Array
 
 
 def coefficients(p: PlantParams) -> tuple:

@@ -36,7 +36,7 @@ from ..control.surrogates import EXACT, Ops
 from ..dynamics import actuators as _actuators  # noqa: F401  (registers the built-in actuators)
 from ..dynamics import disturbances
 from ..dynamics import plant as _plant  # noqa: F401  (registers the built-in plants)
-from ..dynamics.quadrotor import PlantParams
+from ..dynamics.plant import hook as plant_hook
 from .integrators import INTEGRATORS
 from .metrics import MetricParams
 
@@ -58,16 +58,6 @@ __all__ = [
 ]
 
 SCHEMA: dict[str, dict[str, Field]] = {
-    "plant": {
-        "g": _pos(),
-        "m": _pos(),
-        "Jx": _pos(),
-        "Jy": _pos(),
-        "Jz": _pos(),
-        "Jr": _nonneg(),
-        "K": _nonneg(6),
-        "Omega_r": _any(),
-    },
     "sim": {
         "dt": _pos(),
         "T": _pos(),
@@ -83,8 +73,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
     "scale": {"length": _pos(), "accel": _nonneg(), "ang_accel": _nonneg()},
 }
-"""The fixed sections. ``reference``, ``controller``, ``gains``, ``actuator`` and the ``kind`` of
-``plant`` depend on the kinds chosen (:func:`fields_of`); ``sim.x0`` has the plant's state size."""
+"""The fixed sections. ``reference``, ``controller``, ``gains``, ``actuator`` and ``plant`` depend on
+the kinds chosen (:func:`fields_of`: a plant's ``fields``); ``sim.x0`` has the size of the plant's
+``x0_names``."""
 
 SECTIONS = (
     "plant",
@@ -157,11 +148,11 @@ def fields_of(raw: dict, section: str) -> dict[str, Field]:
         return {k: g.field for k, g in gain_specs(raw).items()}
     if section == "actuator":
         return {"kind": _kind_field("actuator"), **getattr(_stage(raw, "actuator"), "fields", {})}
-    fields = dict(SCHEMA[section])
     if section == "plant":
-        fields = {"kind": _kind_field("plant"), **fields}
+        return {"kind": _kind_field("plant"), **plant_hook(_stage(raw, "plant"), "fields")}
+    fields = dict(SCHEMA[section])
     if section == "sim":
-        fields["x0"] = _any(len(_stage(raw, "plant").state_names))
+        fields["x0"] = _any(len(plant_hook(_stage(raw, "plant"), "x0_names")))
     return fields
 
 
@@ -176,6 +167,8 @@ def _defaults(raw: dict, section: str) -> dict:
         out.update({k: g.default for k, g in gain_specs(raw).items() if g.default is not None})
     if section == "actuator":
         out.update(getattr(_stage(raw, "actuator"), "field_defaults", {}))
+    if section == "plant":
+        out.update(plant_hook(_stage(raw, "plant"), "field_defaults"))
     return out
 
 
@@ -406,15 +399,17 @@ class Config:
     Stages: ``controller`` (:mod:`jaxsmc.control.base`), ``model`` the plant
     (:mod:`jaxsmc.dynamics.plant`), ``actuator`` (:mod:`jaxsmc.dynamics.actuators`). Leaves:
     ``plant`` the true plant's parameters; ``nominal`` (defaults to ``plant``) the model the
-    controller uses; ``gains`` the controller's gains; ``wn`` the command-filter frequency;
-    ``actuator_params``; ``x0``, ``reference``, ``disturbance``, ``metrics``, ``divergence_bound``;
+    controller uses; ``actuator_params`` the true actuator's and ``nominal_actuator`` (defaults
+    to ``actuator_params``) what the controller's limits assume; ``gains`` the controller's
+    gains; ``wn`` the command-filter frequency; ``x0``, ``reference``, ``disturbance``,
+    ``metrics``, ``divergence_bound``;
     ``noise`` (a :class:`~jaxsmc.dynamics.disturbances.MeasurementNoise` or None) corrupts what
     the controller sees. Static: ``sim``; ``ops`` chooses exact laws or differentiable surrogates
     (:mod:`jaxsmc.control.surrogates`). How a rollout is differentiated is not part of the config:
     it is the ``adjoint`` passed to :func:`~jaxsmc.sim.rollout.rollout`.
     """
 
-    plant: PlantParams
+    plant: Any
     gains: Gains
     wn: jax.Array
     x0: jax.Array
@@ -427,7 +422,8 @@ class Config:
     model: Any = _plant.Quadrotor()
     actuator: Any = _actuators.Ideal()
     actuator_params: Any = ()
-    nominal: PlantParams | None = None
+    nominal: Any = None
+    nominal_actuator: Any = None
     noise: Any = None
     scale: ScenarioScale = ScenarioScale(1.0, 1.0, 1.0)
     ops: Ops = EXACT
@@ -451,8 +447,9 @@ def build(raw: dict, dtype=None) -> Config:
     p, s, r = raw["plant"], raw["sim"], raw["reference"]
     ref_cls = references.REFERENCES[r["kind"]]
     actuator = _stage(raw, "actuator")
+    model = _stage(raw, "plant")
     return Config(
-        plant=PlantParams(**{k: arr(v) for k, v in p.items() if k != "kind"}),
+        plant=plant_hook(model, "build_params")(p, dtype),
         gains=Gains({k: arr(v) for k, v in raw["gains"].items()}),
         wn=arr(raw["command_filter"]["wn"]),
         x0=arr(s["x0"]),
@@ -469,7 +466,7 @@ def build(raw: dict, dtype=None) -> Config:
             tilt_bound=s["tilt_bound"],
         ),
         controller=_stage(raw, "controller").from_config(raw["controller"]),
-        model=_stage(raw, "plant"),
+        model=model,
         actuator=actuator.from_config(raw["actuator"]) if hasattr(actuator, "from_config") else actuator,
         scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),
         actuator_params=(

@@ -43,6 +43,7 @@ import jax.numpy as jnp
 
 from .. import registry
 from .._xla.tactics import cotangent_once, keep, vary_like
+from ..dynamics.plant import hook as plant_hook
 from ..dynamics.plant import tracked_rows
 from . import metrics as M
 from .adjoint import Checkpointed, Direct, segment_length
@@ -63,7 +64,8 @@ __all__ = [
 
 
 class Trajectory(NamedTuple):
-    """Logged samples (every ``decimate``-th): ``t (n,)``, ``x (n, states)``, ``U (n, inputs)``, the
+    """Logged samples (every ``decimate``-th): ``t (n,)``, ``x (n, states)`` (in the plant's
+    ``x0_names`` layout: the rigid body's in Euler angles and rates), ``U (n, inputs)``, the
     controller's logged ``signals`` (dict, each ``(n, channels)``; :attr:`e`, :attr:`S`,
     :attr:`zeta1` read them), the actuator's ``actuator`` info (dict), the controller memory
     ``ctrl`` (leaves with a leading ``n`` axis) and ``valid (n,)`` (false after a divergence)."""
@@ -153,11 +155,12 @@ def _prepare(cfg: Config, u, signals):
 
 
 def _upright(cfg: Config, x):
-    """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees."""
-    names = cfg.model.state_names
+    """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees (read from the state in the
+    plant's ``x0_names`` layout)."""
+    names = plant_hook(cfg.model, "x0_names")
     if "phi" not in names or "theta" not in names:
         raise registry.PluginError(f"sim.tilt_bound: plant {cfg.model.name!r} has no states phi, theta")
-    r = jnp.unstack(x)
+    r = jnp.unstack(plant_hook(cfg.model, "describe")(x))
     bound = math.radians(cfg.sim.tilt_bound)
     return (jnp.abs(r[names.index("phi")]) <= bound) & (jnp.abs(r[names.index("theta")]) <= bound)
 
@@ -221,6 +224,8 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     n_sub = cfg.sim.substeps
     h = dt / n_sub
     feed = getattr(act, "feed", None)
+    project = plant_hook(plant, "project")
+    describe = plant_hook(plant, "describe")
 
     def plant_step(x, a, cmd, t, dist):
         """One plant step of length ``h`` from ``t``: actuator, then integrator."""
@@ -230,7 +235,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         U = cotangent_once(U)
         pp = cfg.plant if feed is None else feed(cfg.plant, info)
         rhs = lambda s, xx: plant_rhs(xx, U, _expand(cfg.disturbance(s, dist), nb), pp)  # noqa: E731
-        return integrate(rhs, t, x, h), a, U, info
+        return project(integrate(rhs, t, x, h)), a, U, info
 
     def step(c: Carry, k):
         t = k.astype(dtype) * dt
@@ -273,7 +278,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt, act_info.get("saturated"))
         hold = lambda new, old: keep(valid, new, old)  # noqa: E731
         last = hold((U, _logged(cfg, sig), act_info), c.last) if store else c.last
-        log = (t, c.x, *last, c.ctrl, valid) if store else None
+        log = (t, describe(c.x), *last, c.ctrl, valid) if store else None
         nxt = Carry(
             x=hold(x, c.x),
             ctrl=hold(cs, c.ctrl),
@@ -298,7 +303,7 @@ def init_carry(cfg: Config) -> Carry:
     t0 = jnp.zeros((), dtype)
     ctrl, act = cfg.controller, cfg.actuator
     params = ctrl.params(cfg)
-    _, seen = _measure(cfg, cfg.x0, jnp.int32(0))
+    _, seen = _measure(cfg, plant_hook(cfg.model, "initial_state")(cfg.x0), jnp.int32(0))
     cs = ctrl.init(seen, t0, cfg.reference, params, cfg.ops)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
@@ -307,7 +312,7 @@ def init_carry(cfg: Config) -> Carry:
     U0, _, act_info = act.step(act_state, _prepare(cfg, u0, sig), cfg.actuator_params, h, cfg.ops)
     d = cfg.sim.delay
     carry = Carry(
-        x=cfg.x0,
+        x=plant_hook(cfg.model, "initial_state")(cfg.x0),
         ctrl=cs,
         act=act_state,
         dist=cfg.disturbance.init(dtype, batch),
