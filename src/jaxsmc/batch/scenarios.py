@@ -25,6 +25,12 @@ family      what it draws (per scenario)
 ``rest``    a start at rest, level, hovering at the reference's starting point plus a position
             offset in ``offset`` (m, per axis); replaces the preset's initial state (``initial``
             offsets, if on, add to it)
+``airframe`` the airframe's uncertainty, on the plant and the rotor actuator (needs
+            ``actuator.kind = "rotors"``): motor time constants times a factor in ``tau_up`` and
+            ``tau_down`` (drawn apart), ``kf``, ``km``, ``mass``, ``inertia`` (per axis), ``arm``
+            and ``drag`` (all six) scaled by 1 + δ, the maximum thrust by 1 + δ with δ in
+            ``t_max`` and a minimum thrust of ``t_min`` times the maximum; the controller keeps
+            the nominal plant and actuator (:func:`check_airframe`: every draw can hover)
 =========== ====================================================================================
 
 Airframes: a config's ``[scale]`` (:class:`~jaxsmc.sim.config.ScenarioScale`) scales what a family
@@ -54,6 +60,7 @@ import numpy as np
 from .._pytree import pytree_dataclass
 from ..control import references
 from ..dynamics import disturbances as D
+from ..dynamics.rotors import RotorParams
 from ..sim.config import Config, ConfigError
 
 # Defaults and the allowed range of each key: (default, lo, hi). A range key's default is [min, max].
@@ -89,6 +96,18 @@ FAMILIES: dict[str, dict[str, tuple]] = {
         "rate": (0.01, 0.0, 1e2),
     },
     "rest": {"offset": ([-1.0, 1.0], -1e3, 1e3)},
+    "airframe": {
+        "tau_up": ([0.5, 2.0], 0.05, 20.0),
+        "tau_down": ([0.5, 2.0], 0.05, 20.0),
+        "kf": ([-0.1, 0.1], -0.9, 10.0),
+        "km": ([-0.5, 0.5], -0.99, 10.0),
+        "mass": ([-0.1, 0.1], -0.9, 10.0),
+        "inertia": ([-0.2, 0.2], -0.9, 10.0),
+        "arm": ([-0.05, 0.05], -0.5, 1.0),
+        "t_max": ([-0.25, 0.0], -0.9, 1.0),
+        "t_min": ([0.0, 0.03], 0.0, 0.5),
+        "drag": ([-0.5, 0.5], -1.0, 10.0),
+    },
 }
 FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
 SPLITS = {"train": 1, "val": 2, "test": 3}
@@ -186,6 +205,9 @@ class Scenarios:
     initial: Any = None  # dict(offset (12,B))
     noise: Any = None  # dict(std (12,B))
     rest: Any = None  # dict(offset (3,B)) position offsets of a start at rest
+    airframe: Any = (
+        None  # dict(tau_up, tau_down, kf, km, mass, arm, t_max, t_min (B,), inertia (3,B), drag (6,B))
+    )
 
     @property
     def n(self) -> int:
@@ -262,7 +284,31 @@ def _draw_one(key, spec: dict) -> dict:
         }
     if "rest" in spec:
         out["rest"] = {"offset": _u(k("rest"), spec["rest"]["offset"], (3,))}
+    if "airframe" in spec:
+        a = spec["airframe"]
+        shapes = {"inertia": (3,), "drag": (6,)}
+        out["airframe"] = {key: _u(k("airframe", j), a[key], shapes.get(key, ())) for j, key in enumerate(a)}
     return out
+
+
+def check_airframe(spec: dict, raw: dict) -> None:
+    """The ``airframe`` family of ``spec`` against a validated config ``raw``: it needs the rotor
+    actuator, and its weakest draw (least thrust coefficient and maximum thrust, most mass) must
+    still hover; a :class:`ConfigError` naming the field otherwise."""
+    if "airframe" not in spec:
+        return
+    if raw["actuator"]["kind"] != "rotors":
+        raise ConfigError(
+            f"airframe: perturbs the rotors; the config's actuator.kind is {raw['actuator']['kind']!r}"
+        )
+    a, act, p = spec["airframe"], raw["actuator"], raw["plant"]
+    thrust = 4 * act["kf"] * (1 + a["kf"][0]) * act["w_max"] ** 2 * (1 + a["t_max"][0])
+    weight = p["m"] * (1 + a["mass"][1]) * p["g"]
+    if thrust <= weight:
+        raise ConfigError(
+            f"airframe.t_max: the weakest draw (kf {a['kf'][0]:+g}, t_max {a['t_max'][0]:+g}, mass "
+            f"{a['mass'][1]:+g}) has thrust-to-weight {thrust / weight:.3g} <= 1: it cannot hover"
+        )
 
 
 def split_key(seed: int, split: str):
@@ -350,8 +396,48 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
             K=plant.K * (1 + K),
         )
         nominal = base.plant
+    actuator, nominal_actuator = base.actuator_params, None
+    if sc.airframe is not None:
+        plant, actuator = _perturb_airframe(plant, actuator, {k: cast(v) for k, v in sc.airframe.items()})
+        nominal, nominal_actuator = base.plant, base.actuator_params
     noise = None if sc.noise is None else D.MeasurementNoise(cast(sc.noise["std"]), sc.seed)
-    return dataclasses.replace(base, x0=x0, disturbance=dist, plant=plant, nominal=nominal, noise=noise)
+    return dataclasses.replace(
+        base,
+        x0=x0,
+        disturbance=dist,
+        plant=plant,
+        nominal=nominal,
+        actuator_params=actuator,
+        nominal_actuator=nominal_actuator,
+        noise=noise,
+    )
+
+
+def _perturb_airframe(plant, act, a: dict):
+    """The true plant and rotor parameters of an ``airframe`` draw ``a``."""
+    if not isinstance(act, RotorParams):
+        raise ConfigError("airframe: perturbs the rotors; the config has no rotor actuator")
+    J = a["inertia"]
+    plant = dataclasses.replace(
+        plant,
+        m=plant.m * (1 + a["mass"]),
+        Jx=plant.Jx * (1 + J[0]),
+        Jy=plant.Jy * (1 + J[1]),
+        Jz=plant.Jz * (1 + J[2]),
+        K=plant.K * (1 + a["drag"]),
+    )
+    w_max = act.w_max * jnp.sqrt(1 + a["t_max"])
+    act = dataclasses.replace(
+        act,
+        kf=act.kf * (1 + a["kf"]),
+        km=act.km * (1 + a["km"]),
+        arm=act.arm * (1 + a["arm"]),
+        w_max=w_max,
+        w_min=jnp.maximum(act.w_min, w_max * jnp.sqrt(a["t_min"])),
+        tau_up=act.tau_up * a["tau_up"],
+        tau_down=act.tau_down * a["tau_down"],
+    )
+    return plant, act
 
 
 def _at_rest(base: Config, offset, B: int):

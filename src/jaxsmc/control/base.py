@@ -100,13 +100,26 @@ def no_adaptive_gains(batch_like: jax.Array) -> jax.Array:
 
 # --- limits of a real airframe (saturation-aware control) ---------------------------------------
 
+TILT_YAW = ("reference", "measured")
+
 LIMIT_FIELDS = {
     "limits": Field("bool"),
     "tilt_max": Field("real", 0.0, 90.0, True, True),
+    "tilt_yaw": Field("str", choices=TILT_YAW),
 }
-"""``[controller]`` keys of the limits every quadrotor cascade shares: ``limits`` (apply the tilt
-and thrust limits below; false: the paper's laws exactly) and ``tilt_max`` (degrees)."""
-LIMIT_DEFAULTS = {"limits": False, "tilt_max": 35.0}
+"""``[controller]`` keys every quadrotor cascade shares: ``limits`` (apply the tilt and thrust
+limits below; false: the paper's laws exactly), ``tilt_max`` (degrees) and ``tilt_yaw``, the yaw
+with which eq. (3) turns the force command into tilt (:func:`eq3_yaw`)."""
+LIMIT_DEFAULTS = {"limits": False, "tilt_max": 35.0, "tilt_yaw": "reference"}
+
+
+def eq3_yaw(which: str, r, ang):
+    r"""The yaw of eq. (3): the reference :math:`\psi_d` (``"reference"``, the paper's reading)
+    or the measured :math:`\psi` (``"measured"``: the force command is turned into tilt in the frame
+    the airframe has, so a yaw error does not rotate it, as PX4's and the Crazyflie's cascades
+    do). ``r`` is the reference ``(position (3,), attitude (psi_d,))``, ``ang`` the measured
+    :math:`(\phi, \theta, \psi)`."""
+    return r[1][0] if which == "reference" else ang[2]
 
 
 @pytree_dataclass(static=("actuator",))
@@ -136,15 +149,18 @@ class Limits:
 
 
 def limits_of(cfg, tilt_max_deg: float, enabled: bool):
-    """The :class:`Limits` of ``cfg``'s actuator (None when ``enabled`` is false). The thrust
-    range is the actuator's ``thrust_range(params)`` (the ideal actuator has none: ``[0, inf)``)."""
+    """The :class:`Limits` of ``cfg``'s actuator as the controller knows it (its nominal
+    parameters, ``cfg.nominal_actuator``, where a scenario perturbs the true ones; None when
+    ``enabled`` is false). The thrust range is the actuator's ``thrust_range(params)`` (the
+    ideal actuator has none: ``[0, inf)``)."""
     if not enabled:
         return None
     dtype = cfg.x0.dtype
     act = cfg.actuator
-    lo, hi = act.thrust_range(cfg.actuator_params) if hasattr(act, "thrust_range") else (0.0, np.inf)
+    ap = cfg.actuator_params if cfg.nominal_actuator is None else cfg.nominal_actuator
+    lo, hi = act.thrust_range(ap) if hasattr(act, "thrust_range") else (0.0, np.inf)
     as_arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    return Limits(as_arr(np.radians(tilt_max_deg)), as_arr(lo), as_arr(hi), act, cfg.actuator_params)
+    return Limits(as_arr(np.radians(tilt_max_deg)), as_arr(lo), as_arr(hi), act, ap)
 
 
 def limit_force(u, lim: Limits, m, g, ops):

@@ -234,7 +234,7 @@ def validate(raw: dict) -> dict:
         from ..robust.sets import load_set
 
         load_set(r["set"] or None)
-    S.load_spec(sc["family"])
+    S.check_airframe(S.load_spec(sc["family"]), base_raw(out))
     return out
 
 

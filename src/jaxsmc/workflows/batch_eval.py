@@ -66,6 +66,7 @@ def run_evaluate(
     several processes (:mod:`jaxsmc.distributed`) every process computes its share of every chunk
     and gets the same summary; process 0 alone reads and writes ``out``."""
     spec = S.load_spec(family)
+    S.check_airframe(spec, raw)
     if scenarios < 1:
         raise ConfigError(f"--scenarios must be positive, got {scenarios}")
     key = S.split_key(seed, split)  # validates the split name

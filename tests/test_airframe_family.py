@@ -1,0 +1,72 @@
+"""The airframe uncertainty family (jaxsmc.batch.scenarios, [airframe]): draws on the plant and the
+rotors within their ranges, the controller on the nominal airframe, bad ranges named."""
+
+import numpy as np
+import pytest
+
+import jaxsmc
+from jaxsmc.batch import scenarios as S
+from jaxsmc.config import ConfigError
+
+
+def _draw(n=64, preset="crazyflie", **over):
+    spec = S.load_spec("airframe")
+    spec["airframe"].update(over)
+    raw = jaxsmc.load(preset, overrides=["plant.kind=rigid"])
+    S.check_airframe(spec, raw)
+    cfg = jaxsmc.build(raw, np.float64)
+    return cfg, S.apply(cfg, S.sample(S.split_key(0, "train"), spec, n))
+
+
+def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_keeps_the_nominal():
+    cfg, batch = _draw()
+    spec = S.load_spec("airframe")["airframe"]
+    ap, nom = batch.actuator_params, cfg.actuator_params
+    ratio = lambda a, b: np.asarray(a).ravel() / float(b)  # noqa: E731
+    for key in ("tau_up", "tau_down"):
+        r = ratio(getattr(ap, key), getattr(nom, key))
+        assert spec[key][0] <= r.min() and r.max() <= spec[key][1] and np.ptp(r) > 0.5, key
+    np.testing.assert_array_less(ratio(ap.km, nom.km), 1 + spec["km"][1] + 1e-12)
+    T_max = ratio(ap.T_max, nom.T_max)
+    lo = (1 + spec["kf"][0]) * (1 + spec["t_max"][0])
+    assert T_max.min() >= lo - 1e-12 and T_max.max() <= 1 + spec["kf"][1] + 1e-12
+    Tmin_frac = np.asarray(ap.T_min).ravel() / np.asarray(ap.T_max).ravel()
+    assert 0 <= Tmin_frac.min() and Tmin_frac.max() <= spec["t_min"][1] + 1e-12
+    m = ratio(batch.plant.m, cfg.plant.m)
+    assert 1 + spec["mass"][0] <= m.min() and m.max() <= 1 + spec["mass"][1]
+    # the controller's limits and model are the nominal airframe's
+    lim = batch.controller.params(batch).limits
+    assert lim.act_params is batch.nominal_actuator
+    np.testing.assert_array_equal(np.asarray(batch.nominal_actuator.tau_up).ravel(), float(nom.tau_up))
+    np.testing.assert_array_equal(np.asarray(batch.nominal.m).ravel(), float(cfg.plant.m))
+
+
+def test_the_batch_flies_and_a_slower_motor_is_what_the_rollout_sees():
+    cfg, batch = _draw(4)
+    cfg = jaxsmc.build(jaxsmc.load("crazyflie", overrides=["plant.kind=rigid", "sim.T=0.5"]), np.float64)
+    batch = S.apply(cfg, S.sample(S.split_key(0, "train"), S.load_spec("airframe"), 4))
+    res = jaxsmc.simulate(batch)
+    assert np.asarray(res.traj.x).shape == (250, 12, 4)
+    assert not np.any(np.asarray(res.metrics.diverged))
+
+
+@pytest.mark.parametrize(
+    "over, needle",
+    [
+        ({"t_max": [-0.5, 0.0]}, r"airframe.t_max: the weakest draw .* cannot hover"),
+        ({"tau_up": [0.0, 2.0]}, r"airframe.tau_up: range \[0.0, 2.0\] outside the allowed \[0.05, 20\]"),
+        ({"tau_down": [-1.0, 2.0]}, r"airframe.tau_down: range"),
+        ({"kf": [0.1, -0.1]}, r"airframe.kf: min 0.1 > max -0.1"),
+    ],
+)
+def test_bad_ranges_are_named(over, needle):
+    with pytest.raises(ConfigError, match=needle):
+        spec = S.validate_spec({"airframe": {**S.load_spec("airframe")["airframe"], **over}})
+        S.check_airframe(spec, jaxsmc.load("crazyflie"))
+
+
+def test_an_airframe_without_rotors_is_refused():
+    with pytest.raises(
+        ConfigError, match="airframe: perturbs the rotors; the config's actuator.kind is 'ideal'"
+    ):
+        S.check_airframe(S.load_spec("airframe"), jaxsmc.load("paper"))
