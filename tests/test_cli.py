@@ -49,6 +49,14 @@ def test_simulate_writes_the_contract(tmp_path, capsys):
     np.testing.assert_array_equal(np.load(tmp_path / "again" / "trajectory.npz")["x"], z["x"])
 
 
+def test_compare_runs_on_an_airframe_whose_anti_windup_needs_the_itsmc_integral(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--preset", "crazyflie", "--set", "sim.T=0.2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "note: lsmc: anti_windup 'backcalc'" in text and "note: tsmc: anti_windup 'backcalc'" in text
+    assert (out / "table.md").stat().st_size > 0
+
+
 def test_compare_writes_table_and_figures(tmp_path, capsys):
     out = tmp_path / "cmp"
     assert main(["compare", "--set", "sim.T=1", "--out", str(out)]) == 0

@@ -29,6 +29,16 @@ def test_atomic_write_replaces_whole_files_and_leaves_nothing_on_failure(tmp_pat
     assert sorted(p.name for p in path.parent.iterdir()) == ["out.txt"]  # no temporary left
 
 
+@pytest.mark.parametrize("mask", [0o022, 0o077])
+def test_atomic_write_honours_the_umask(tmp_path, mask):
+    old = os.umask(mask)
+    try:
+        path = io.atomic_write(tmp_path / "out.txt", "x")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
 def test_toml_dumps_round_trips_a_config():
     for raw in (jaxsmc.load("paper"), jaxsmc.load("pid", overrides=["reference.kind=figure8"])):
         assert tomllib.loads(io.toml_dumps(raw)) == raw

@@ -125,14 +125,23 @@ def _check_gains(kind, obj):
     gains = obj.GAINS
     if not isinstance(gains, dict) or not all(isinstance(v, GainSpec) for v in gains.values()):
         raise PluginError(f"{kind} plug-in {obj.name!r}: GAINS must map gain names to GainSpec")
-    taken = {
-        g: o.name for t in (SURFACES, SWITCHING) for o in t.values() if o.name != obj.name for g in o.GAINS
-    }
-    clash = [g for g in gains if g in taken]
+    # every surface's gains sit in one table with the selected law's, so a name must be new; a
+    # switching law may share a gain of another law, the same GainSpec (only one law is selected)
+    taken = {g: o for t in (SURFACES, SWITCHING) for o in t.values() if o.name != obj.name for g in o.GAINS}
+    clash = [
+        g
+        for g in gains
+        if g in taken
+        and not (
+            kind == "switching"
+            and any(taken[g] is o for o in SWITCHING.values())
+            and taken[g].GAINS[g] is gains[g]
+        )
+    ]
     if clash:
         raise PluginError(
             f"{kind} plug-in {obj.name!r}: gain {clash[0]!r} is already a gain of "
-            f"{taken[clash[0]]!r}; choose another name"
+            f"{taken[clash[0]].name!r}; choose another name"
         )
 
 

@@ -81,6 +81,7 @@ from .base import (
     Limits,
     attitude_command,
     cat,
+    eq3_yaw,
     groups,
     limit_force,
     limits_of,
@@ -176,6 +177,7 @@ class CascadedPID:
 
     limits: bool = False
     tilt_max: float = 35.0
+    tilt_yaw: str = "reference"
 
     name = "pid"
     logged = ("e",)
@@ -190,7 +192,9 @@ class CascadedPID:
 
     @staticmethod
     def from_config(section: dict) -> CascadedPID:
-        return CascadedPID(limits=section["limits"], tilt_max=section["tilt_max"])
+        return CascadedPID(
+            limits=section["limits"], tilt_max=section["tilt_max"], tilt_yaw=section["tilt_yaw"]
+        )
 
     def params(self, cfg) -> PIDParams:
         return PIDParams(cfg.gains, nominal_plant(cfg), limits_of(cfg, self.tilt_max, self.limits))
@@ -211,15 +215,14 @@ class CascadedPID:
         a_ff = position_feedforward(ddr[0], vel, p)
         return e_p, eps_p, a_ff, ang, rate, (r, dr, ddr)
 
-    @staticmethod
-    def _attitude(u, ang, rate, ref_t, g_a: Gains, params: PIDParams, ops=None):
+    def _attitude(self, u, ang, rate, ref_t, g_a: Gains, params: PIDParams, ops=None):
         """The limits (if any), eq. (3), then the attitude loop up to the inner PID:
         ``(U1, cmd, e_a, eps_a, alpha_ff)``."""
         r, dr, ddr = ref_t
         if params.limits is not None:
             p = params.plant
             u = limit_force(u, params.limits, p.m, p.g, ops or EXACT)
-        U1, cmd = attitude_command(u, r[1][0])
+        U1, cmd = attitude_command(u, eq3_yaw(self.tilt_yaw, r, ang))
         zero = jnp.zeros_like(cmd)
         e_a = ang - cat(cmd, r[1])
         eps_a = cat(zero, dr[1]) - g_a.kp * e_a - rate

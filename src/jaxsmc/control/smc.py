@@ -63,6 +63,7 @@ from .base import (
     Limits,
     attitude_command,
     cat,
+    eq3_yaw,
     groups,
     limit_force,
     limits_of,
@@ -125,6 +126,7 @@ class SlidingMode:
     tilt_max: float = 35.0
     anti_windup: str = "off"
     aw_time: float = 0.05
+    tilt_yaw: str = "reference"
 
     name = "smc"
     logged = ("e", "S", "zeta1")
@@ -180,6 +182,7 @@ class SlidingMode:
             tilt_max=section["tilt_max"],
             anti_windup=section["anti_windup"],
             aw_time=section["aw_time"],
+            tilt_yaw=section["tilt_yaw"],
         )
 
     def params(self, cfg) -> ControllerParams:
@@ -220,7 +223,7 @@ class SlidingMode:
         u, *_ = self._position(pos, vel, r, dr, ddr, surf_p, st_p, g_p, params.plant, ops)
         if params.limits is not None:
             u = limit_force(u, params.limits, params.plant.m, params.plant.g, ops)
-        _, cmd = attitude_command(u, r[1][0])
+        _, cmd = attitude_command(u, eq3_yaw(self.tilt_yaw, r, ang))
         ra = cat(cmd, r[1])
         dra = cat(jnp.zeros_like(cmd), dr[1])
         surf_a = self._surf.init(ang - ra, rate - dra, g_a)
@@ -240,7 +243,7 @@ class SlidingMode:
         u, e_p, de_p, S_p, dsurf_p = self._position(pos, vel, r, dr, ddr, cs.surf_p, st_p, g_p, p, ops)
         lim = params.limits
         u_lim = u if lim is None else limit_force(u, lim, p.m, p.g, ops)
-        U1, cmd = attitude_command(u_lim, r[1][0])
+        U1, cmd = attitude_command(u_lim, eq3_yaw(self.tilt_yaw, r, ang))
 
         wn = params.wn
         filt_acc = wn * wn * (cmd - cs.filt_angle) - 2.0 * wn * cs.filt_rate

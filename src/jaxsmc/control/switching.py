@@ -63,7 +63,37 @@ class AdaptiveSuperTwisting:
         return STState(v=dv, zeta1=dzeta1)
 
 
+class ProjectedAdaptiveSuperTwisting(AdaptiveSuperTwisting):
+    r"""The adaptive super-twisting law with the gain projected onto :math:`\zeta_1 \le
+    \zeta_{1,max}` (``gains.zeta1_max``): eqs. (11)-(14), then
+
+    .. math::
+        \dot\zeta_1 \leftarrow \begin{cases} 0 & \zeta_1 \ge \zeta_{1,max}
+        \text{ and } \dot\zeta_1 > 0 \\ \dot\zeta_1 & \text{otherwise,} \end{cases}
+
+    the parameter projection of adaptive control (Ioannou and Sun, *Robust Adaptive Control*,
+    1996, sec. 4.11.3 and 8.5.3). Under motor lag the sliding variable cannot enter the boundary
+    layer :math:`|S| < \mu`, so eq. (13) raises :math:`\zeta_1` for as long as the flight lasts,
+    and a larger :math:`\zeta_1` widens the lag's limit cycle; the bound stops that, and below it
+    the law is the paper's. ``zeta1_max`` must exceed the floor :math:`\zeta_m`."""
+
+    name = "adaptive_st_proj"
+    GAINS = {
+        **AdaptiveSuperTwisting.GAINS,
+        "zeta1_max": GainSpec(
+            pos(6), (0.05, 500.0), default=10.0, doc=r"\zeta_{1,max}, projection bound of \zeta_1"
+        ),
+    }
+
+    @staticmethod
+    def deriv(S, st: STState, gains, ops=EXACT) -> STState:
+        d = AdaptiveSuperTwisting.deriv(S, st, gains, ops)
+        capped = (st.zeta1 >= gains.zeta1_max) & (d.zeta1 > 0)
+        return d._replace(zeta1=jnp.where(capped, jnp.zeros_like(d.zeta1), d.zeta1))
+
+
 registry.register_switching(AdaptiveSuperTwisting())
+registry.register_switching(ProjectedAdaptiveSuperTwisting())
 
 SWITCHING = registry.SWITCHING
 """Registered switching laws by name (the registry's table)."""

@@ -19,6 +19,7 @@ import numpy as np
 from ..batch.scenarios import apply
 from ..control import references
 from ..io import atomic_write, metrics_dict
+from ..sim import config
 from ..sim.config import build
 from ..sim.metrics import ERROR_CHANNELS, INPUT_CHANNELS
 from ..sim.rollout import rollout, simulate
@@ -69,14 +70,27 @@ def _simulate_scenario(cfg, scenario, apply_fn):
     return rollout(apply_fn(cfg, scenario))
 
 
+def with_surface(raw: dict, surface: str) -> tuple[dict, str | None]:
+    """``raw`` with the sliding surface ``surface``, validated, and a note when the preset's
+    anti-windup cannot act on it: ``conditioned`` needs the ITSMC integral, so a surface without
+    one gets ``backcalc`` (back-calculation on the switching law's integral) instead."""
+    r = copy.deepcopy(raw)
+    r["controller"]["surface"] = surface
+    note = None
+    if r["controller"].get("anti_windup") == "conditioned" and surface != "itsmc":
+        r["controller"]["anti_windup"] = "backcalc"
+        note = f"{surface}: anti_windup 'backcalc' (the preset's 'conditioned' needs the ITSMC integral)"
+    return config.validate(r), note
+
+
 def compare(raw: dict, surfaces=("itsmc", "lsmc", "tsmc")) -> dict:
-    """Run each surface on ``raw`` (everything else unchanged); returns label → :func:`run` result."""
-    out = {}
-    for s in surfaces:
-        r = copy.deepcopy(raw)
-        r["controller"]["surface"] = s
-        out[SURFACE_LABELS[s]] = run(r)
-    return out
+    """Run each surface on ``raw`` (everything else unchanged but an anti-windup the surface cannot
+    use, :func:`with_surface`, said on the console); returns label → :func:`run` result."""
+    chosen = [with_surface(raw, s) for s in surfaces]  # every config checked before any run
+    for _, note in chosen:
+        if note is not None:
+            print(f"note: {note}")
+    return {SURFACE_LABELS[s]: run(r) for s, (r, _) in zip(surfaces, chosen)}
 
 
 COLUMNS = [
