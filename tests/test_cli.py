@@ -49,6 +49,20 @@ def test_simulate_writes_the_contract(tmp_path, capsys):
     np.testing.assert_array_equal(np.load(tmp_path / "again" / "trajectory.npz")["x"], z["x"])
 
 
+def test_a_rotor_airframes_trajectory_holds_its_rotors_and_the_reference(tmp_path):
+    out = tmp_path / "cf"
+    assert (
+        main(["simulate", "--preset", "crazyflie", "--set", "sim.T=0.2", "--no-figures", "--out", str(out)])
+        == 0
+    )
+    z = np.load(out / "trajectory.npz")
+    for k in ("omega_cmd", "omega", "thrust"):
+        assert z[k].shape == (100, 4), k
+    assert z["saturated"].shape == (100,) and z["r"].shape[0] == 100
+    assert np.all(z["thrust"] <= 4 * 0.12 / 4 + 1e-6) and np.all(z["omega"] >= 746.0 - 1e-3)
+    np.testing.assert_allclose(z["r"][:, :3], z["x"][:, [0, 2, 4]] - z["e"][:, :3], atol=1e-6)
+
+
 def test_compare_runs_on_an_airframe_whose_anti_windup_needs_the_itsmc_integral(tmp_path, capsys):
     out = tmp_path / "cmp"
     assert main(["compare", "--preset", "crazyflie", "--set", "sim.T=0.2", "--out", str(out)]) == 0
@@ -179,6 +193,20 @@ def test_out_naming_a_file_is_one_line_exit_2_and_writes_nothing(tmp_path, monke
         err = capsys.readouterr().err.splitlines()
         assert err == [f"jaxsmc {command[0]}: error: --out {out}:{where} is a file, not a directory"]
         assert [p.name for p in tmp_path.iterdir()] == ["taken"] and f.read_text() == "keep"
+
+
+def test_an_unwritable_out_is_one_line_exit_2_before_any_computation(tmp_path, monkeypatch, capsys):
+    import os
+
+    from jaxsmc.cli import commands
+
+    real = os.access
+    monkeypatch.setattr(commands.os, "access", lambda p, m: False if str(p) == str(tmp_path) else real(p, m))
+    out = tmp_path / "run"
+    assert main(["simulate", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"jaxsmc simulate: error: --out {out}: {tmp_path} is not writable (permission denied)"]
+    assert not out.exists()
 
 
 def test_tune_shares_the_common_options(tmp_path):

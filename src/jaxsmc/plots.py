@@ -141,6 +141,32 @@ def figures(runs: dict, ref: dict, outdir: str | Path) -> list[Path]:
     return paths
 
 
+def rotor_figure(run: dict, w_min: float, w_max: float, path: str | Path) -> Path:
+    """A rotor airframe's rotors over one run: speeds (rad/s) against their limits, thrusts (N), with
+    the samples where the allocation had to change the command (``saturated``) shaded."""
+    t, act, ok = np.asarray(run["t"]), run["actuator"], _valid(run)
+    t = t[ok]
+    fig, (ax_w, ax_T) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for i in range(4):
+        ax_w.plot(t, np.asarray(act["omega"])[ok, i], lw=0.9, label=f"rotor {i + 1}")
+        ax_T.plot(t, np.asarray(act["thrust"])[ok, i], lw=0.9)
+    for v in (w_min, w_max):
+        ax_w.axhline(v, color="k", ls="--", lw=0.8)
+    sat = np.asarray(act["saturated"], bool)[ok]
+    for ax in (ax_w, ax_T):
+        ax.fill_between(
+            t, 0, 1, where=sat, color="tab:red", alpha=0.15, lw=0, transform=ax.get_xaxis_transform()
+        )
+        ax.grid(alpha=0.3)
+        _mark(ax, run)
+    ax_w.set_ylabel(r"$\omega_i$ (rad/s)")
+    ax_T.set_ylabel("$T_i$ (N)")
+    ax_T.set_xlabel("t (s)")
+    ax_w.set_title(f"rotors: speeds within [{w_min:g}, {w_max:g}] rad/s (dashed); saturated samples shaded")
+    ax_w.legend(fontsize=7, ncol=4, loc="upper right")
+    return _save(fig, Path(path))
+
+
 def evaluation_figures(
     cols: dict,
     summary: dict,

@@ -4,6 +4,7 @@ parsed arguments become validated inputs, the job runs, its result is printed. B
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -16,14 +17,16 @@ TUNE_OUT = "runs/tune"  # the run directory of ``jaxsmc tune`` without --out
 
 
 def out_dir(path) -> Path:
-    """``--out`` as a path; :class:`ConfigError` when it, or the nearest part of it that exists,
-    is not a directory."""
+    """``--out`` as a path, checked before any computation: :class:`ConfigError` when it, or the
+    nearest part of it that exists, is not a directory, or is one this process cannot write to."""
     out = Path(path)
     for p in (out, *out.parents):
         if p.exists():
+            where = "" if p == out else f" {p}"
             if not p.is_dir():
-                where = "" if p == out else f" {p}"
                 raise ConfigError(f"--out {out}:{where} is a file, not a directory")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise ConfigError(f"--out {out}:{where} is not writable (permission denied)")
             break
     return out
 

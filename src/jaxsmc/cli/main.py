@@ -104,6 +104,9 @@ def main(argv=None) -> int:
         return _fail(cluster, f"{prog}: error: {err}", 2)
     except DistributedError as err:
         return _fail(cluster, f"{prog}: error: {err}", 1)
+    except OSError as err:  # a file that cannot be written (the --out checks come first)
+        where = f" {err.filename}" if err.filename else ""
+        return _fail(cluster, f"{prog}: error:{where}: {err.strerror or err}", 2)
     except KeyboardInterrupt:
         return _fail(cluster, f"{prog}: interrupted", 130)
     except Exception as err:

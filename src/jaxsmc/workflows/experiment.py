@@ -39,8 +39,9 @@ def controller_label(raw: dict) -> str:
 def run(raw: dict, scenario=None, apply_fn=apply) -> dict:
     """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.scenarios` on top,
     or another batch of one that ``apply_fn(cfg, scenario)`` turns into a config);
-    return numpy ``t, x, U, e, S, zeta1, valid``, ``metrics`` (a JSON-ready dict), ``t_div`` (None
-    if it did not diverge) and the reference samples ``r``."""
+    return numpy ``t, x, U, e, S, zeta1, valid``, the actuator's logged ``actuator`` dict (rotor
+    speeds, thrusts, saturation; empty for the ideal actuator), ``metrics`` (a JSON-ready dict),
+    ``t_div`` (None if it did not diverge) and the reference samples ``r``."""
     cfg = build(raw)
     if scenario is None:
         res = simulate(cfg)
@@ -59,6 +60,7 @@ def run(raw: dict, scenario=None, apply_fn=apply) -> dict:
         S=tr.S,
         zeta1=tr.zeta1,
         valid=tr.valid,
+        actuator=dict(tr.actuator),
         r=r,
         metrics=met,
         t_div=met["t_div"],

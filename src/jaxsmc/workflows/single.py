@@ -15,13 +15,18 @@ from ..sim.config import ConfigError
 from . import experiment
 from .batch_eval import read_manifest
 
-TRAJECTORY = ("t", "x", "U", "e", "S", "zeta1", "valid")
+TRAJECTORY = ("t", "x", "U", "e", "S", "zeta1", "valid", "r")
+ROTORS = ("omega_cmd", "omega", "thrust", "saturated")
+"""What a rotor actuator adds to ``trajectory.npz``: speed commands and speeds (rad/s), thrusts (N),
+each ``(n, 4)``, and ``saturated`` ``(n,)``."""
 
 
 def _write_run(res: dict, out: Path) -> list[Path]:
     """``trajectory.npz`` and ``metrics.json`` of one :func:`experiment.run` result (``S`` and
-    ``zeta1`` only for a controller that has them)."""
+    ``zeta1`` only for a controller that has them; the reference ``r`` ``(n, 4 + ...)``: position,
+    yaw and their derivatives; the rotors' :data:`ROTORS` for a rotor airframe)."""
     arrays = {k: res[k] for k in TRAJECTORY if res.get(k) is not None}
+    arrays.update({k: res["actuator"][k] for k in ROTORS if k in res.get("actuator", {})})
     return [write_npz(out / "trajectory.npz", **arrays), write_json(out / "metrics.json", res["metrics"])]
 
 
@@ -35,7 +40,8 @@ def paper_figures(runs: dict, out: Path) -> list[Path]:
 
 def run_simulate(raw: dict, out: str | Path, figures: bool = True) -> dict:
     """Simulate the validated config ``raw``; writes ``trajectory.npz`` (t, x, U, e, S, zeta1,
-    valid), ``metrics.json``, ``config.toml`` (``raw``, usable as ``--config``) and, with
+    valid, the reference r and, on rotors, omega_cmd, omega, thrust, saturated), ``metrics.json``,
+    ``config.toml`` (``raw``, usable as ``--config``) and, with
     ``figures``, the figures into ``out``. Returns ``label`` (the controller), ``metrics`` and
     ``paths``."""
     res = experiment.run(raw)
@@ -44,7 +50,18 @@ def run_simulate(raw: dict, out: str | Path, figures: bool = True) -> dict:
     label = experiment.controller_label(raw)
     if figures:
         paths += paper_figures({label: res}, out)
+        paths += rotor_figure(res, raw, out)
     return {"label": label, "metrics": res["metrics"], "paths": paths}
+
+
+def rotor_figure(res: dict, raw: dict, out: Path) -> list[Path]:
+    """``fig_h_rotors.png`` of a rotor airframe's run (none for another actuator)."""
+    if "omega" not in res.get("actuator", {}):
+        return []
+    from .. import plots
+
+    act = raw["actuator"]
+    return [plots.rotor_figure(res, act["w_min"], act["w_max"], out / "fig_h_rotors.png")]
 
 
 def run_compare(raw: dict, out: str | Path) -> dict:
@@ -75,4 +92,5 @@ def run_replay(eval_dir: str | Path, scenario: int, out: str | Path | None = Non
     res = experiment.run(man["config"], sc)
     out = Path(out) if out else src / f"replay_{scenario}"
     paths = _write_run(res, out) + paper_figures({f"scenario {scenario}": res}, out)
+    paths += rotor_figure(res, man["config"], out)  # the nominal limits (an airframe draw moves them)
     return {"metrics": res["metrics"], "out": out, "paths": paths}
