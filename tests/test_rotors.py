@@ -40,7 +40,8 @@ def test_hover_is_an_exact_equilibrium(preset):
     np.testing.assert_array_equal(np.asarray(w_next), np.asarray(w))
     assert float(R.Omega_r(info["omega"])) == 0.0 and not bool(info["saturated"])
     plant = act.feed(cfg.plant, info)
-    dx = Q.dynamics(jnp.zeros(12), U_out, jnp.zeros(6), plant)
+    x = cfg.model.initial_state(jnp.zeros(12))
+    dx = cfg.model.rhs(x, U_out, jnp.zeros(6), plant)
     np.testing.assert_allclose(np.asarray(dx), 0.0, atol=1e-12)
 
 

@@ -33,7 +33,7 @@ def measure(preset: str, overrides: list[str], T: float, starts: int, seed: int,
     sc = S.sample(S.split_key(seed, "test"), spec, starts)
     res = jax.jit(lambda c: jaxsmc.rollout(c, store=True))(S.apply(cfg, sc))
     dt = cfg.sim.dt
-    t = np.asarray(res.traj.t)[:, 0]
+    t = np.asarray(res.traj.t).reshape(len(res.traj.t), -1)[:, 0]
     U = np.asarray(res.traj.U)  # (n, 4, B)
     z = np.asarray(res.traj.zeta1) if res.traj.zeta1 is not None else None  # (n, 6, B)
     valid = np.asarray(res.traj.valid)
@@ -53,7 +53,7 @@ def measure(preset: str, overrides: list[str], T: float, starts: int, seed: int,
         "chatter_ratio": (last / first).tolist(),
     }
     if z is not None:
-        for at in (10.0, 20.0, 40.0, T):
+        for at in sorted({a for a in (10.0, 20.0, 40.0) if a < T} | {T}):
             k = min(int(np.searchsorted(t, at - 0.5 * dt)), len(t) - 1)
             out[f"zeta1_max_at_{at:g}"] = z[k].max(0).tolist()
     return out

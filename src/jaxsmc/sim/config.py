@@ -278,7 +278,10 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
     ``controller.kind`` or ``actuator.kind`` resets that section (and, for a controller, the gains)
     to the new kind's defaults."""
     raw = copy.deepcopy(raw)
-    items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
+    if isinstance(overrides, dict):
+        items = overrides.items()
+    else:
+        items = [o if isinstance(o, tuple) else _split(o) for o in overrides]
     items = sorted(items, key=lambda kv: not kv[0].endswith(".kind"))
     for key, value in items:
         parts = key.split(".")
@@ -351,14 +354,19 @@ def load(
     gains_file: str | Path | None = None,
     surface: str | None = None,
 ) -> dict:
-    """Read a preset (or a full config ``file``), apply a gains file, a surface choice and
-    overrides, in that order, and validate. Returns the validated raw dict."""
+    """Read a preset (or a full config ``file``), apply the overrides that choose stages (the
+    ``[controller]`` keys and every ``*.kind``: they decide which gains there are), a gains file,
+    a surface choice and the other overrides, in that order, and validate. Returns the validated
+    raw dict."""
     raw = read_toml(file, "config file") if file is not None else read_preset(preset)
+    items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
+    stages = lambda key: key.startswith("controller.") or key.endswith(".kind")  # noqa: E731
+    raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
     if gains_file is not None:
         raw = apply_gains_file(raw, gains_file)
     if surface is not None:
         raw = apply_overrides(raw, {"controller.surface": surface})
-    raw = apply_overrides(raw, list(overrides) if not isinstance(overrides, dict) else overrides)
+    raw = apply_overrides(raw, [(k, v) for k, v in items if not stages(k)])
     return validate(raw)
 
 
