@@ -19,8 +19,8 @@ def _draw(n=64, preset="crazyflie", **over):
 
 
 def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_keeps_the_nominal():
-    cfg, batch = _draw()
-    spec = S.load_spec("airframe")["airframe"]
+    cfg, batch = _draw(t_min=[0.0, 0.3])
+    spec = {**S.load_spec("airframe")["airframe"], "t_min": [0.0, 0.3]}
     ap, nom = batch.actuator_params, cfg.actuator_params
     ratio = lambda a, b: np.asarray(a).ravel() / float(b)  # noqa: E731
     for key in ("tau_up", "tau_down"):
@@ -30,8 +30,9 @@ def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_kee
     T_max = ratio(ap.T_max, nom.T_max)
     lo = (1 + spec["kf"][0]) * (1 + spec["t_max"][0])
     assert T_max.min() >= lo - 1e-12 and T_max.max() <= 1 + spec["kf"][1] + 1e-12
-    Tmin_frac = np.asarray(ap.T_min).ravel() / np.asarray(ap.T_max).ravel()
-    assert 0 <= Tmin_frac.min() and Tmin_frac.max() <= spec["t_min"][1] + 1e-12
+    w_min, w_max = np.asarray(ap.w_min).ravel(), np.asarray(ap.w_max).ravel()  # idle: at least the preset's
+    assert np.all(w_min >= float(nom.w_min)) and np.any(w_min > float(nom.w_min) + 1.0)
+    assert np.all(w_min <= np.maximum(float(nom.w_min), w_max * np.sqrt(spec["t_min"][1])) + 1e-9)
     m = ratio(batch.plant.m, cfg.plant.m)
     assert 1 + spec["mass"][0] <= m.min() and m.max() <= 1 + spec["mass"][1]
     # the controller's limits and model are the nominal airframe's
@@ -70,3 +71,16 @@ def test_an_airframe_without_rotors_is_refused():
         ConfigError, match="airframe: perturbs the rotors; the config's actuator.kind is 'ideal'"
     ):
         S.check_airframe(S.load_spec("airframe"), jaxsmc.load("paper"))
+
+
+def test_selecting_the_paper_law_on_a_preset_drops_the_projection_bound_once(capsys):
+    from jaxsmc.sim import config as C
+
+    C._SAID.clear()
+    for _ in range(2):
+        raw = jaxsmc.load("crazyflie", overrides=["controller.switching=adaptive_st"])
+    assert "zeta1_max" not in raw["gains"] and raw["controller"]["switching"] == "adaptive_st"
+    err = capsys.readouterr().err
+    assert err.count("note: gains zeta1_max dropped: 'adaptive_st_proj' is not selected") == 1
+    with pytest.raises(ConfigError, match="unknown key 'gains.kappa'"):
+        jaxsmc.load("crazyflie", overrides=["gains.kappa=1"])

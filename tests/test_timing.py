@@ -73,12 +73,18 @@ def test_a_tumble_counts_as_divergence_with_its_time():
     are within the bound; without the bound nothing is flagged."""
     raw = jaxsmc.load(
         "crazyflie",
-        overrides=["sim.T=1", "controller.anti_windup=off", "controller.limits=false"],
+        overrides=[
+            "sim.T=4",
+            "controller.anti_windup=off",
+            "controller.limits=false",
+            "controller.switching=adaptive_st",
+            "controller.tilt_yaw=reference",
+        ],
         gains_file="tuning/gains/paper.toml",
     )
     res = jaxsmc.simulate(jaxsmc.build(raw, np.float64))
     m, tr = res.metrics, res.traj
-    assert bool(m.diverged) and 0.0 < float(m.t_div) < 1.0
+    assert bool(m.diverged) and 1.0 < float(m.t_div) < 4.0
     valid = np.asarray(tr.valid)
     assert np.degrees(np.abs(np.asarray(tr.x)[valid][:, [6, 8]])).max() <= 90.0
     off = jaxsmc.simulate(jaxsmc.build({**raw, "sim": {**raw["sim"], "tilt_bound": 0.0}}, np.float64))

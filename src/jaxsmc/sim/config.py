@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -194,6 +195,8 @@ def validate(raw: dict) -> dict:
         # kinds first: the rest of the schema depends on them (controller before gains)
         view = {**raw, **out, section: given}
         fields = fields_of(view, section)
+        if section == "gains":
+            given = _drop_unselected_gains(given, fields)
         for key in given:
             if key not in fields:
                 raise ConfigError(f"unknown key {section}.{key!r}; known keys: {', '.join(fields)}")
@@ -219,6 +222,23 @@ def validate(raw: dict) -> dict:
             f"metrics.tv_from: must be below the horizon sim.T = {T:g} s, got {out['metrics']['tv_from']:g}"
         )
     return out
+
+
+_SAID: set = set()
+
+
+def _drop_unselected_gains(given: dict, fields: dict) -> dict:
+    """``[gains]`` without the gains of a registered stage that the config no longer selects (a
+    preset's ``zeta1_max`` after ``controller.switching = "adaptive_st"``), said once on stderr;
+    a key that is no stage's gain stays, for the unknown-key error."""
+    owners = {g: o.name for t in (registry.SURFACES, registry.SWITCHING) for o in t.values() for g in o.GAINS}
+    dropped = sorted(k for k in given if k not in fields and k in owners)
+    if dropped:
+        note = f"note: gains {', '.join(dropped)} dropped: {owners[dropped[0]]!r} is not selected"
+        if note not in _SAID:
+            _SAID.add(note)
+            print(note, file=sys.stderr)
+    return {k: v for k, v in given.items() if k not in dropped}
 
 
 def substeps(sim: dict) -> int:
