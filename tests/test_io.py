@@ -62,3 +62,13 @@ def test_json_has_no_non_finite_numbers(tmp_path):
         {"a": np.float32(1.5), "b": [np.inf, np.nan, 2], "c": np.array([True, False]), "d": np.int32(4)},
     )
     assert json.loads(p.read_text()) == {"a": 1.5, "b": [None, None, 2], "c": [True, False], "d": 4}
+
+
+def test_gains_are_written_at_the_precision_they_were_computed_in():
+    from jaxsmc.tuner.report import _shortest
+
+    assert _shortest(np.float32(0.9)) == 0.9 and _shortest(np.float64(0.1 + 0.2)) == 0.1 + 0.2
+    rng = np.random.default_rng(0)
+    for v in rng.uniform(1e-4, 300.0, 64).astype(np.float32):
+        assert np.float32(_shortest(v)) == v  # reads back to the same float32
+        assert len(repr(_shortest(v))) <= 12

@@ -82,13 +82,21 @@ def heldout_markdown(table: dict, n: int, T: float, tracking: str = "ise") -> st
     return "\n".join(lines) + "\n"
 
 
+def _shortest(v) -> float:
+    """The float whose shortest decimal is that of ``v`` in its own dtype (numpy's ``str`` of a
+    float32 is the shortest string that reads back to it)."""
+    return float(str(np.asarray(v)[()]))
+
+
 def gains_toml(run: Run, u: dict, note: str) -> str:
-    """A gains file (``--gains``) holding every gain of the tuned config."""
+    """A gains file (``--gains``) holding every gain of the tuned config, each value written at
+    the precision it was computed in (the shortest decimal that reads back to the same float32 or
+    float64: ``0.9``, not ``0.8999999761581421``)."""
     cfg = R.apply(run.cfg(run.tc["eval"]["T"]), run.params, u)
-    gains = {k: [float(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
+    gains = {k: [_shortest(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
     out = {"gains": gains}
     if "wn" in [p.name for p in run.params]:
-        out["command_filter"] = {"wn": float(np.asarray(cfg.wn))}
+        out["command_filter"] = {"wn": _shortest(np.asarray(cfg.wn))}
     out["meta"] = {"surface": run.controller, "note": note}
     return toml_dumps(out)
 
