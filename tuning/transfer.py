@@ -22,6 +22,8 @@ variation, N m/s, mean) and the share of samples with the rotors saturated.
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -81,9 +83,16 @@ def main(argv=None):
     if a.identified:
         tests.append(("identified", REST, a.identified.split(";")))
     head = " | ".join(f"{t} fail | {t} ITAE | {t} chatter | {t} sat" for t, _, _ in tests)
+    command = " ".join(
+        shlex.quote(x) for x in ["python", "transfer.py", *(sys.argv[1:] if argv is None else argv)]
+    )
     lines = [
+        f"# Transfer table: `{a.preset}`",
+        "",
         f"`{a.preset}`: {a.n} scenarios a test (test split, seed {a.seed}), {a.T:g} s; 60 s: {a.long} "
-        f"starts (`python tuning/transfer.py`, see its docstring).",
+        f"starts (`python tuning/transfer.py`, see its docstring). Reproduce, from `tuning/`:",
+        "",
+        f"```bash\n{command}\n```",
         "",
         f"| gains | {head} | 60 s fail | 60 s max zeta1 | 60 s chatter last/first |",
         "|---|" + "---|" * (4 * len(tests) + 3),
