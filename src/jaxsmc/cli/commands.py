@@ -60,6 +60,27 @@ def cmd_simulate(args):
     _say(res["paths"], t0)
 
 
+def cmd_show_config(args):
+    from ..io import _toml_value
+    from ..sim.config import resolve_source
+
+    raw = _raw(args)  # validated: every error named before anything is printed
+    _, sources = resolve_source(args.preset, args.config)
+    gains = read_toml(args.gains, "gains file").get("gains", {}) if args.gains else {}
+    overridden = {o.split("=", 1)[0].strip() for o in args.overrides}
+    for section, table in raw.items():
+        print(f"[{section}]")
+        for key, value in table.items():
+            if f"{section}.{key}" in overridden:
+                where = "--set"
+            elif section == "gains" and key in gains:
+                where = f"gains file {args.gains}"
+            else:
+                where = sources.get((section, key), "default")
+            print(f"{key} = {_toml_value(value)}  # {where}")
+        print()
+
+
 def cmd_compare(args):
     out = out_dir(args.out)
     raw = _raw(args)

@@ -24,10 +24,16 @@ class _Fmt(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFo
 def _common(full_config: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(add_help=False)
     g = p.add_argument_group("configuration (shared by every command)")
-    g.add_argument("--preset", default="paper", help="packaged preset name")
+    g.add_argument(
+        "--preset", default="paper", help="packaged preset name, or a config file (which may extend one)"
+    )
     if full_config:
         g.add_argument(
-            "--config", metavar="FILE", default=None, help="a full TOML config instead of a preset"
+            "--config",
+            metavar="FILE",
+            default=None,
+            help="a TOML config instead of a preset; extends = 'PRESET' or 'FILE' at its top takes "
+            "everything it does not set from that base",
         )
     g.add_argument(
         "--surface",
@@ -148,6 +154,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=C.cmd_simulate)
+
+    p = sub.add_parser(
+        "show-config",
+        parents=[common],
+        formatter_class=_Fmt,
+        help="print the resolved config, each value with where it came from",
+        description="Resolve a preset or config file (its extends chain), a gains file and --set "
+        "overrides, validate, and print the result as TOML with the source of every value "
+        "(a preset, a file, the gains file, --set, or the schema's default). Computes nothing.",
+    )
+    p.set_defaults(func=C.cmd_show_config)
 
     p = sub.add_parser(
         "compare",

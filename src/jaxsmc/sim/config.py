@@ -366,6 +366,18 @@ def apply_gains_file(raw: dict, path: str | Path) -> dict:
     return raw
 
 
+def resolve_source(preset: str, file: str | Path | None = None) -> tuple[dict, dict]:
+    """The raw config of ``file`` (a TOML file) or else ``preset`` (a packaged preset's name, or
+    a file), its bases merged in (``extends``, :mod:`jaxsmc.sim.layers`), and where each value
+    came from."""
+    from . import layers
+
+    if file is None:
+        return layers.resolve(preset)
+    f = str(file)
+    return layers.resolve(f if f.endswith(".toml") or "/" in f else f"./{f}")
+
+
 def load(
     preset: str = "paper",
     *,
@@ -374,11 +386,12 @@ def load(
     gains_file: str | Path | None = None,
     surface: str | None = None,
 ) -> dict:
-    """Read a preset (or a full config ``file``), apply the overrides that choose stages (the
+    """Read a preset (or a config ``file``; either may extend another, :func:`resolve_source`),
+    apply the overrides that choose stages (the
     ``[controller]`` keys and every ``*.kind``: they decide which gains there are), a gains file,
     a surface choice and the other overrides, in that order, and validate. Returns the validated
     raw dict."""
-    raw = read_toml(file, "config file") if file is not None else read_preset(preset)
+    raw = resolve_source(preset, file)[0]
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     stages = lambda key: key.startswith("controller.") or key.endswith(".kind")  # noqa: E731
     raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
