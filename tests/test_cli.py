@@ -245,6 +245,19 @@ def test_tune_resume_continues_in_its_own_directory(tmp_path, monkeypatch):
     assert inputs()[1] == Path("runs/tune")
 
 
+def test_tune_says_what_it_compiles_and_which_step_it_kept(tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(toml_dumps(tiny(baseline={"method": "none"})))
+    assert main(["tune", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 0
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "validating the starting gains on 4 scenarios of 0.5 s" in text
+    assert "step 1: compiling the gradient at horizon 0.3 s" in text
+    assert "ETA after the next step" in text.split("step   2/4")[0]
+    assert "ETA after the next step" not in text.split("step   2/4")[1]
+    assert "selected: the gains of step" in text and "held-out evaluation: 2 gain sets" in text
+
+
 def test_interrupted_evaluation_says_where_its_chunks_are(tmp_path, monkeypatch, capsys):
     from jaxsmc import workflows
 

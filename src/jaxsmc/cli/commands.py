@@ -298,15 +298,29 @@ def tune_inputs(args) -> tuple[dict, Path]:
     return tc, rdir
 
 
-def _step_line(row, total):
-    el = row["wall_s"]
-    eta = el / row["step"] * (total - row["step"])
-    val = "" if row["val_total"] is None else f" val {row['val_total']:.3f}"
-    sys.stderr.write(
-        f"step {row['step']:3d}/{total} T={row['horizon']:g}s loss {row['loss']:.4f} "
-        f"(tracking {row['tracking']:.3f}, chatter {row['chatter']:.3f}){val} "
-        f"skipped {row['skipped']}  {el:6.1f} s, ETA {eta:5.1f} s\n"
-    )
+def _step_printer():
+    """The tuning's progress line of each step; its ETA comes from the steps after the first one
+    this process ran (the first carries the compilation)."""
+    first: dict = {}
+
+    def line(row, total):
+        el = row["wall_s"]
+        first.setdefault("step", row["step"])
+        first.setdefault("wall", el)
+        done = row["step"] - first["step"]
+        eta = (
+            f"ETA {(el - first['wall']) / done * (total - row['step']):5.1f} s"
+            if done
+            else "ETA after the next step"
+        )
+        val = "" if row["val_total"] is None else f" val {row['val_total']:.3f}"
+        sys.stderr.write(
+            f"step {row['step']:3d}/{total} T={row['horizon']:g}s loss {row['loss']:.4f} "
+            f"(tracking {row['tracking']:.3f}, chatter {row['chatter']:.3f}){val} "
+            f"skipped {row['skipped']}  {el:6.1f} s, {eta}\n"
+        )
+
+    return line
 
 
 def cmd_tune(args):
@@ -318,7 +332,7 @@ def cmd_tune(args):
             out,
             resume=bool(args.resume),
             devices=args.devices,
-            progress=_step_line,
+            progress=_step_printer(),
             status=lambda line: sys.stderr.write(line + "\n"),
         )
     except TuningError as err:

@@ -244,11 +244,22 @@ def train(
     on_attack = tc["robust"]["select"] == "attack"
     limit = None
     if state.best is None or on_attack:  # the starting gains are the first candidate
+        run.log(
+            f"validating the starting gains on {tc['scenarios']['val']} scenarios of {tc['eval']['T']:g} s "
+            "(compiling the evaluator first: cached next time)"
+        )
         v0 = validate_gains(run, u0)
         if state.best is None:
             state = state._replace(best={"step": 0, "val": v0, "u": _lists(u0)})
         limit = selection_limit(tc, v0)
+    horizon = None
     while state.step < o["steps"]:
+        if run.horizon(state.step) != horizon:
+            horizon = run.horizon(state.step)
+            run.log(
+                f"step {state.step + 1}: compiling the gradient at horizon {horizon:g} s "
+                "(once per horizon; cached next time)"
+            )
         loss, terms, g = run.value_and_grad(state.u, state.step, state.w_chatter)
         state, row = train_step(state, Gradient(run.horizon(state.step), loss, terms, g), opt)
         step = state.step

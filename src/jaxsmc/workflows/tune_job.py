@@ -70,6 +70,9 @@ def run_tune(
         )
         es_minmax = tc["robust"]["method"] == "cmaes"
         res = (cmaes_minmax if es_minmax else train)(run, work, resume=resume, progress=progress)
+        log(f"selected: the gains of step {res['step']} (validation cost {res['val']['total']:.4g})")
+        if res["step"] == 0:
+            log("warning: no validated step beat the starting gains; gains.toml holds the start")
         # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
         start = (
             ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
@@ -84,6 +87,7 @@ def run_tune(
                 status(f"gradient-free baseline: {tc['baseline']['method']} with the same {budget} rollouts")
             es = run_baseline(run, budget)
             candidates[es["label"]] = es["u"]
+        log(f"held-out evaluation: {len(candidates)} gain sets on {tc['scenarios']['test']} test scenarios")
         table = heldout(run, candidates)
         md = heldout_markdown(table, tc["scenarios"]["test"], tc["eval"]["T"], tc["cost"]["tracking"])
         report = report_markdown(run, res, es, md, start)  # evaluates: on every process
