@@ -93,3 +93,29 @@ def test_gains_file_round_trip(tmp_path):
 def test_build_dtype():
     cfg = jaxsmc.build(load("paper"), np.float32)
     assert cfg.x0.dtype == np.float32 and cfg.sim.n_steps == 20000 and math.isclose(cfg.sim.T, 20.0)
+
+
+def test_a_gains_file_knows_its_controller_and_airframe(tmp_path, capsys):
+    from jaxsmc.sim.config import airframe_hash
+
+    raw = jaxsmc.load("crazyflie")
+    h = airframe_hash(raw)
+    g = tmp_path / "g.toml"
+    g.write_text(
+        f'[gains]\nlam1 = 5.0\n[meta]\ncontroller = "smc"\nairframe = "crazyflie"\nairframe_hash = "{h}"\n'
+    )
+    assert jaxsmc.load("crazyflie", gains_file=g)["gains"]["lam1"] == [5.0] * 6
+    assert "warning" not in capsys.readouterr().err
+    jaxsmc.load("crazyflie", gains_file=g, overrides=["plant.m=0.031"])  # another airframe: a warning
+    assert f"warning: gains file {str(g)!r}: tuned on airframe 'crazyflie' ({h})" in capsys.readouterr().err
+    with pytest.raises(jaxsmc.ConfigError, match="the config's \\[plant\\] and \\[actuator\\] differ"):
+        jaxsmc.load("crazyflie", gains_file=g, overrides=["plant.m=0.031"], strict=True)
+    p = tmp_path / "pid.toml"
+    p.write_text('[gains]\nkp = 1.0\n[meta]\ncontroller = "pid"\n')
+    with pytest.raises(
+        jaxsmc.ConfigError, match="tuned for controller 'pid', the config's controller.kind is 'smc'"
+    ):
+        jaxsmc.load("crazyflie", gains_file=p, overrides=["controller.kind=pid"] * 0)
+    assert (
+        jaxsmc.load("crazyflie", gains_file=p, overrides=["controller.kind=pid"])["gains"]["kp"] == [1.0] * 6
+    )

@@ -33,7 +33,12 @@ def out_dir(path) -> Path:
 
 def _raw(args):
     return load(
-        args.preset, file=args.config, overrides=args.overrides, gains_file=args.gains, surface=args.surface
+        args.preset,
+        file=args.config,
+        overrides=args.overrides,
+        gains_file=args.gains,
+        surface=args.surface,
+        strict=getattr(args, "strict", False),
     )
 
 

@@ -56,7 +56,13 @@ def _common(full_config: bool = True) -> argparse.ArgumentParser:
         "--gains",
         metavar="FILE",
         default=None,
-        help="TOML file with a [gains] table (e.g. a tuning run's gains.toml)",
+        help="TOML file with a [gains] table (e.g. a tuning run's gains.toml); one tuned for another "
+        "controller is refused, one tuned on another airframe is a warning",
+    )
+    g.add_argument(
+        "--strict",
+        action="store_true",
+        help="a gains file tuned on another airframe (its [meta] airframe_hash) is an error",
     )
     g.add_argument(
         "--plugin",

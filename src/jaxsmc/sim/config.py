@@ -353,6 +353,7 @@ def apply_gains_file(raw: dict, path: str | Path) -> dict:
     gains = data.get("gains")
     if not isinstance(gains, dict) or not gains:
         raise ConfigError(f"gains file {str(path)!r}: no [gains] table")
+    _check_controller(data.get("meta", {}), _kind(raw, "controller"), path)
     raw = copy.deepcopy(raw)
     raw.setdefault("gains", {})
     for key, value in gains.items():
@@ -364,6 +365,40 @@ def apply_gains_file(raw: dict, path: str | Path) -> dict:
             raise ConfigError(f"gains file {str(path)!r}: unknown key command_filter.{key!r}")
         raw["command_filter"]["wn"] = value
     return raw
+
+
+def airframe_hash(raw: dict) -> str:
+    """A short hash of a validated config's ``[plant]`` and ``[actuator]``: the airframe a gains
+    file was tuned on (``[meta] airframe_hash``)."""
+    import hashlib
+    import json
+
+    text = json.dumps({k: raw[k] for k in ("plant", "actuator")}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _check_controller(meta: dict, kind: str, path) -> None:
+    if "controller" in meta and meta["controller"] != kind:
+        raise ConfigError(
+            f"gains file {str(path)!r}: tuned for controller {meta['controller']!r}, "
+            f"the config's controller.kind is {kind!r}"
+        )
+
+
+def check_gains_meta(raw: dict, path, strict: bool = False) -> None:
+    """A gains file's ``[meta]`` against the validated config it was applied to: another
+    controller kind is a :class:`ConfigError` naming both; another airframe (``airframe_hash``) a
+    warning on stderr, or with ``strict`` an error. A file without them (older runs) passes."""
+    meta = read_toml(path, "gains file").get("meta", {})
+    _check_controller(meta, _kind(raw, "controller"), path)
+    if "airframe_hash" in meta and meta["airframe_hash"] != airframe_hash(raw):
+        msg = (
+            f"gains file {str(path)!r}: tuned on airframe {meta.get('airframe', '?')!r} "
+            f"({meta['airframe_hash']}), the config's [plant] and [actuator] differ ({airframe_hash(raw)})"
+        )
+        if strict:
+            raise ConfigError(msg)
+        print(f"warning: {msg}", file=sys.stderr)
 
 
 def resolve_source(preset: str, file: str | Path | None = None) -> tuple[dict, dict]:
@@ -385,11 +420,13 @@ def load(
     overrides=(),
     gains_file: str | Path | None = None,
     surface: str | None = None,
+    strict: bool = False,
 ) -> dict:
     """Read a preset (or a config ``file``; either may extend another, :func:`resolve_source`),
     apply the overrides that choose stages (the
     ``[controller]`` keys and every ``*.kind``: they decide which gains there are), a gains file,
-    a surface choice and the other overrides, in that order, and validate. Returns the validated
+    a surface choice and the other overrides, in that order, and validate; then the gains file's
+    ``[meta]`` against the result (:func:`check_gains_meta`, ``strict``). Returns the validated
     raw dict."""
     raw = resolve_source(preset, file)[0]
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
@@ -399,8 +436,10 @@ def load(
         raw = apply_gains_file(raw, gains_file)
     if surface is not None:
         raw = apply_overrides(raw, {"controller.surface": surface})
-    raw = apply_overrides(raw, [(k, v) for k, v in items if not stages(k)])
-    return validate(raw)
+    raw = validate(apply_overrides(raw, [(k, v) for k, v in items if not stages(k)]))
+    if gains_file is not None:
+        check_gains_meta(raw, gains_file, strict)
+    return raw
 
 
 @pytree_dataclass

@@ -11,7 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..io import toml_dumps
+from ..sim.config import airframe_hash
 from . import reparam as R
+from .config import base_raw
 from .cost import make_cost, normalizers
 from .run import Run
 
@@ -97,7 +99,14 @@ def gains_toml(run: Run, u: dict, note: str) -> str:
     out = {"gains": gains}
     if "wn" in [p.name for p in run.params]:
         out["command_filter"] = {"wn": _shortest(np.asarray(cfg.wn))}
-    out["meta"] = {"surface": run.controller, "note": note}
+    raw = base_raw(run.tc)
+    out["meta"] = {
+        "surface": run.controller,
+        "controller": raw["controller"]["kind"],
+        "airframe": run.tc["base"]["preset"],
+        "airframe_hash": airframe_hash(raw),
+        "note": note,
+    }
     return toml_dumps(out)
 
 
