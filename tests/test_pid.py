@@ -91,7 +91,16 @@ def test_config_of_the_pid():
     an unknown gain and an out-of-range value name the field."""
     pid = load("pid")
     switched = load("paper", overrides=["controller.kind=pid"])
-    assert pid["controller"] == switched["controller"] == {"kind": "pid", "limits": False, "tilt_max": 35.0}
+    assert (
+        pid["controller"]
+        == switched["controller"]
+        == {
+            "kind": "pid",
+            "limits": False,
+            "tilt_max": 35.0,
+            "tilt_yaw": "reference",
+        }
+    )
     assert pid == switched
     assert pid["gains"] == {k: g.default for k, g in GAINS.items()}
     paper = load("paper")
@@ -170,7 +179,7 @@ def test_cli_simulates_the_pid_preset_with_its_figures(tmp_path):
     out = tmp_path / "run"
     assert main(["simulate", "--preset", "pid", "--set", "sim.T=0.5", "--out", str(out)]) == 0
     z = np.load(out / "trajectory.npz")
-    assert set(z.files) == {"t", "x", "U", "e", "valid"}  # no S, no zeta1: the PID has none
+    assert set(z.files) == {"t", "x", "U", "e", "valid", "r"}  # no S, no zeta1: the PID has none
     assert (out / "metrics.json").exists() and (out / "fig_g_inputs.png").exists()
     assert not (out / "fig_e_gains_position.png").exists()
 

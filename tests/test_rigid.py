@@ -143,23 +143,28 @@ def test_closed_loop_hover_on_the_rigid_body_needs_only_gravity_cancelling_thrus
 
 
 def test_near_hover_on_rotors_the_rigid_body_flies_as_eq_1():
-    """On the Crazyflie's rotors the hover is not exact (the adaptive law's square root lifts
-    rounding to about 1e-8 N m: rates of 0.1 rad/s at 0.005 rad of tilt); there, without the rotors'
-    inertia, positions, roll and pitch of the rigid body follow eq. (1)'s. The yaw rate does not:
-    at these rates the Euler yaw acceleration has a kinematic term q dphi that eq. (1) lacks."""
-    run = lambda k: np.asarray(  # noqa: E731
-        jaxsmc.simulate(_hover_cfg("crazyflie", **{"plant.kind": k, "plant.Jr": 0.0})).traj.x
+    """On the Crazyflie's rotors the hover is not exact (the super-twisting law's square root lifts
+    rounding to a motion of rates up to 0.2 rad/s at a few mrad of tilt); there, with a diagonal
+    inertia and without the rotors' inertia, positions, roll and pitch of the rigid body follow
+    eq. (1)'s to 2 % of each one's range (measured: 1.1 % at most, on the velocities). The yaw does not: at these rates the Euler yaw acceleration has a kinematic term
+    q dphi that eq. (1) lacks."""
+    run = lambda k, **o: np.asarray(  # noqa: E731
+        jaxsmc.simulate(_hover_cfg("crazyflie", **{"plant.kind": k, "plant.Jr": 0.0, **o})).traj.x
     )
-    x_eq1, x_rb = run("quadrotor"), run("rigid")
+    diagonal = {"plant.Jxy": 0.0, "plant.Jxz": 0.0, "plant.Jyz": 0.0}  # eq. (1) has no products of inertia
+    x_eq1, x_rb = run("quadrotor"), run("rigid", **diagonal)
     assert np.max(np.abs(x_eq1[:, [0, 2, 4]] - [0.5, -0.5, 2.0])) < 1e-3
-    np.testing.assert_allclose(x_rb[:, :10], x_eq1[:, :10], atol=1e-5)
+    scale = np.abs(x_eq1[:, :10]).max(0)  # each column to 2 % of its range
+    assert np.all(np.abs(x_rb[:, :10] - x_eq1[:, :10]).max(0) <= 2e-2 * scale + 1e-9)
 
 
 def test_the_rigid_body_takes_its_own_plant_keys_and_names_unknown_ones():
-    raw = jaxsmc.load("crazyflie", overrides=["plant.kind=rigid", "plant.Jxy=1e-7"])
+    raw = jaxsmc.load("paper", overrides=["plant.kind=rigid", "plant.Jxy=1e-7"])
     assert raw["plant"]["Jxy"] == 1e-7 and raw["plant"]["Jyz"] == 0.0
     assert isinstance(jaxsmc.build(raw).plant, rigid.RigidParams)
     with pytest.raises(jaxsmc.ConfigError, match="unknown key 'plant.Jxy'"):
-        jaxsmc.load("crazyflie", overrides=["plant.Jxy=1e-7"])  # eq. (1) has no products of inertia
+        jaxsmc.load("paper", overrides=["plant.Jxy=1e-7"])  # eq. (1) has no products of inertia
+    eq1 = jaxsmc.load("crazyflie", overrides=["plant.kind=quadrotor"])  # the same airframe as eq. (1)
+    assert "Jxy" not in eq1["plant"] and eq1["plant"]["Jx"] == jaxsmc.load("crazyflie")["plant"]["Jx"]
     with pytest.raises(jaxsmc.ConfigError, match="plant.kind: expected one of"):
         jaxsmc.load("crazyflie", overrides=["plant.kind=rigid_body"])

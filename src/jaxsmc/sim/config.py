@@ -228,10 +228,13 @@ _SAID: set = set()
 
 
 def _drop_unselected_gains(given: dict, fields: dict) -> dict:
-    """``[gains]`` without the gains of a registered stage that the config no longer selects (a
-    preset's ``zeta1_max`` after ``controller.switching = "adaptive_st"``), said once on stderr;
-    a key that is no stage's gain stays, for the unknown-key error."""
-    owners = {g: o.name for t in (registry.SURFACES, registry.SWITCHING) for o in t.values() for g in o.GAINS}
+    """``[gains]`` without the gains of a registered switching law that the config no longer
+    selects (a preset's ``zeta1_max`` after ``controller.switching = "adaptive_st"``), said once
+    on stderr; any other unknown key stays, for the unknown-key error (a sliding-mode gain on a
+    PID config among them)."""
+    owners = {g: o.name for o in registry.SWITCHING.values() for g in o.GAINS}
+    if not any(k in owners for k in fields):  # the controller has no switching law: nothing to swap
+        return given
     dropped = sorted(k for k in given if k not in fields and k in owners)
     if dropped:
         note = f"note: gains {', '.join(dropped)} dropped: {owners[dropped[0]]!r} is not selected"
@@ -296,7 +299,8 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
     """Apply ``KEY=VALUE`` overrides (``gains.lam1=[90,80,70,80,80,90]``, ``sim.T=5``) to a copy of
     ``raw``. Setting ``reference.kind`` resets the reference to that kind's defaults first; setting
     ``controller.kind`` or ``actuator.kind`` resets that section (and, for a controller, the gains)
-    to the new kind's defaults."""
+    to the new kind's defaults; setting ``plant.kind`` keeps the keys the new kind has (the same
+    airframe as another model) and drops the others."""
     raw = copy.deepcopy(raw)
     if isinstance(overrides, dict):
         items = overrides.items()
@@ -324,6 +328,13 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
                 _stage(raw, section)  # an unknown kind is named here
                 if section == "controller":
                     raw["gains"] = {}
+            continue
+        if key == "plant.kind":  # the same airframe, another model: the keys the new kind knows stay
+            if _kind(raw, "plant") != value:
+                old = raw.get("plant", {})
+                raw["plant"] = {"kind": value}
+                known = plant_hook(_stage(raw, "plant"), "fields")
+                raw["plant"].update({k: v for k, v in old.items() if k in known})
             continue
         if field not in fields_of(raw, section):
             raise ConfigError(
