@@ -249,7 +249,13 @@ def test_conditioning_keeps_the_surfaces_and_adaptive_gains_from_winding_up():
     for aw in ("off", "conditioned"):
         raw = jaxsmc.load(
             "paper-rotors",
-            overrides=["sim.T=2", f"controller.anti_windup={aw}"],
+            overrides=[
+                "sim.T=2",
+                f"controller.anti_windup={aw}",
+                "controller.switching=adaptive_st",  # the paper's law: zeta1 unbounded
+                "controller.tilt_yaw=reference",
+                "plant.kind=quadrotor",  # as measured on eq. (1)
+            ],
             gains_file="tuning/gains/paper.toml",
         )
         tr = jaxsmc.simulate(jaxsmc.build(raw, np.float64)).traj
