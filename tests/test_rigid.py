@@ -146,8 +146,9 @@ def test_near_hover_on_rotors_the_rigid_body_flies_as_eq_1():
     """On the Crazyflie's rotors the hover is not exact (the super-twisting law's square root lifts
     rounding to a motion of rates up to 0.2 rad/s at a few mrad of tilt); there, with a diagonal
     inertia and without the rotors' inertia, positions, roll and pitch of the rigid body follow
-    eq. (1)'s to 2 % of each one's range (measured: 1.1 % at most, on the velocities). The yaw does not: at these rates the Euler yaw acceleration has a kinematic term
-    q dphi that eq. (1) lacks."""
+    eq. (1)'s to 2 % of each one's range (measured: 1.1 % at most, on the velocities). The yaw
+    does not: at these rates the Euler yaw acceleration has a kinematic term q dphi that eq. (1)
+    lacks."""
     run = lambda k, **o: np.asarray(  # noqa: E731
         jaxsmc.simulate(_hover_cfg("crazyflie", **{"plant.kind": k, "plant.Jr": 0.0, **o})).traj.x
     )
