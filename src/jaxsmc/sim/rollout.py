@@ -303,7 +303,8 @@ def init_carry(cfg: Config) -> Carry:
     t0 = jnp.zeros((), dtype)
     ctrl, act = cfg.controller, cfg.actuator
     params = ctrl.params(cfg)
-    _, seen = _measure(cfg, plant_hook(cfg.model, "initial_state")(cfg.x0), jnp.int32(0))
+    x0 = plant_hook(cfg.model, "initial_state")(cfg.x0)  # sim.x0's layout to the plant's state
+    _, seen = _measure(cfg, x0, jnp.int32(0))
     cs = ctrl.init(seen, t0, cfg.reference, params, cfg.ops)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
     u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
@@ -312,7 +313,7 @@ def init_carry(cfg: Config) -> Carry:
     U0, _, act_info = act.step(act_state, _prepare(cfg, u0, sig), cfg.actuator_params, h, cfg.ops)
     d = cfg.sim.delay
     carry = Carry(
-        x=plant_hook(cfg.model, "initial_state")(cfg.x0),
+        x=x0,
         ctrl=cs,
         act=act_state,
         dist=cfg.disturbance.init(dtype, batch),
