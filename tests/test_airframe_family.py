@@ -1,6 +1,10 @@
 """The airframe uncertainty family (jaxsmc.batch.scenarios, [airframe]): draws on the plant and the
 rotors within their ranges, the controller on the nominal airframe, bad ranges named."""
 
+import dataclasses
+
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -84,3 +88,57 @@ def test_selecting_the_paper_law_on_a_preset_drops_the_projection_bound_once(cap
     assert err.count("note: gains zeta1_max dropped: 'adaptive_st_proj' is not selected") == 1
     with pytest.raises(ConfigError, match="unknown key 'gains.kappa'"):
         jaxsmc.load("crazyflie", overrides=["gains.kappa=1"])
+
+
+def _with_delays(cfg, delays):
+    """``cfg`` as a batch of one scenario per sensing delay (s)."""
+    base = jax.tree.map(lambda a: jnp.asarray(a)[..., None], cfg)
+    return dataclasses.replace(
+        base,
+        x0=jnp.broadcast_to(base.x0, (base.x0.shape[0], len(delays))),
+        sensing_delay=jnp.asarray(delays, cfg.x0.dtype),
+        sim=dataclasses.replace(cfg.sim, sensing_delay_max=float(max(delays))),
+    )
+
+
+def _traj(delay_samples=0, T=0.6):
+    raw = jaxsmc.load("crazyflie", overrides=[f"sim.T={T}", f"sim.delay={delay_samples}"])
+    return jaxsmc.build(raw, np.float64)
+
+
+def test_a_sensing_delay_of_whole_samples_is_sim_delay_and_a_fraction_lies_between():
+    cfg = _traj()
+    x = np.asarray(jaxsmc.simulate(_with_delays(cfg, [0.0, 0.002, 0.004, 0.003])).traj.x)
+    ref = [np.asarray(jaxsmc.simulate(_traj(k)).traj.x) for k in range(3)]
+    # 0, 2 and 4 ms at 500 Hz are 0, 1 and 2 samples: the trajectories of sim.delay = 0, 1, 2
+    for j, k in ((0, 0), (1, 1), (2, 2)):
+        np.testing.assert_allclose(x[..., j], ref[k], rtol=0, atol=1e-12)
+    # 3 ms, 1.5 samples: a trajectory of its own, different from both neighbours
+    assert np.max(np.abs(x[..., 3] - ref[1])) > 1e-6 and np.max(np.abs(x[..., 3] - ref[2])) > 1e-6
+    # on top of sim.delay = 1, 2 ms more is sim.delay = 2
+    y = np.asarray(jaxsmc.simulate(_with_delays(_traj(1), [0.002, 0.002])).traj.x)
+    np.testing.assert_allclose(y[..., 0], ref[2], rtol=0, atol=1e-12)
+
+
+def test_a_fractional_sensing_delay_interpolates_what_the_controller_sees():
+    from jaxsmc.sim import rollout as R
+
+    c = _with_delays(_traj(), [0.003, 0.0005])
+    assert R.delay_buffer(c) == 2  # 3 ms at 500 Hz spans two past samples
+    buf = jnp.asarray(np.arange(2 * 12 * 2, dtype=np.float64).reshape(2, 12, 2))  # y_k-2, y_k-1
+    now = jnp.full((12, 2), 100.0)
+    seen, nxt = R._delayed(c, buf, now)
+    b = np.asarray(buf)
+    np.testing.assert_allclose(np.asarray(seen)[:, 0], 0.5 * (b[0, :, 0] + b[1, :, 0]), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(seen)[:, 1], 0.75 * 100.0 + 0.25 * b[1, :, 1], atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(nxt), np.concatenate([b[1:], np.asarray(now)[None]]))
+
+
+def test_the_family_draws_a_sensing_delay_within_its_range_and_none_without_one():
+    cfg, batch = _draw(32, delay=[0.0, 0.006])
+    d = np.asarray(batch.sensing_delay).ravel()
+    assert d.min() >= 0 and d.max() <= 0.006 and np.ptp(d) > 0.003
+    assert batch.sim.sensing_delay_max == 0.006
+    short = dataclasses.replace(batch, sim=dataclasses.replace(batch.sim, n_steps=50))
+    assert not np.any(np.asarray(jaxsmc.simulate(short, store=False).metrics.diverged))
+    assert _draw(4)[1].sensing_delay is None

@@ -29,8 +29,10 @@ family      what it draws (per scenario)
             ``actuator.kind = "rotors"``): motor time constants times a factor in ``tau_up`` and
             ``tau_down`` (drawn apart), ``kf``, ``km``, ``mass``, ``inertia`` (per axis), ``arm``
             and ``drag`` (all six) scaled by 1 + δ, the maximum thrust by 1 + δ with δ in
-            ``t_max`` and a minimum thrust of ``t_min`` times the maximum; the controller keeps
-            the nominal plant and actuator (:func:`check_airframe`: every draw can hover)
+            ``t_max``, a minimum thrust of ``t_min`` times the maximum and a sensing delay
+            in ``delay`` (s, on top of ``sim.delay``; fractions of a sample interpolated); the
+            controller keeps the nominal plant and actuator (:func:`check_airframe`: every
+            draw can hover)
 =========== ====================================================================================
 
 Airframes: a config's ``[scale]`` (:class:`~jaxsmc.sim.config.ScenarioScale`) scales what a family
@@ -107,6 +109,7 @@ FAMILIES: dict[str, dict[str, tuple]] = {
         "t_max": ([-0.25, 0.0], -0.9, 1.0),
         "t_min": ([0.0, 0.03], 0.0, 0.5),
         "drag": ([-0.5, 0.5], -1.0, 10.0),
+        "delay": ([0.0, 0.0], 0.0, 0.1),
     },
 }
 FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
@@ -188,7 +191,7 @@ def load_spec(name_or_path: str) -> dict:
     return validate_spec(raw)
 
 
-@pytree_dataclass
+@pytree_dataclass(static=("sensing_delay_max",))
 class Scenarios:
     """A batch of scenarios; array leaves have a trailing batch axis. Families that are off are None.
 
@@ -205,9 +208,9 @@ class Scenarios:
     initial: Any = None  # dict(offset (12,B))
     noise: Any = None  # dict(std (12,B))
     rest: Any = None  # dict(offset (3,B)) position offsets of a start at rest
-    airframe: Any = (
-        None  # dict(tau_up, tau_down, kf, km, mass, arm, t_max, t_min (B,), inertia (3,B), drag (6,B))
-    )
+    # dict(tau_up, tau_down, kf, km, mass, arm, t_max, t_min, delay (B,), inertia (3,B), drag (6,B))
+    airframe: Any = None
+    sensing_delay_max: float = 0.0  # s: the bound of airframe.delay (static: sizes the delay buffer)
 
     @property
     def n(self) -> int:
@@ -342,7 +345,8 @@ def sample(key, spec: dict, n: int, start: int = 0) -> Scenarios:
     draws = _sampler(_freeze(spec))(key, idx)
     last = lambda a: jnp.moveaxis(a, 0, -1)  # noqa: E731  (batch becomes the minor axis)
     draws = jax.tree.map(last, draws)
-    return Scenarios(index=idx, seed=draws.pop("seed"), **draws)
+    delay = spec.get("airframe", {}).get("delay", (0.0, 0.0))[1]
+    return Scenarios(index=idx, seed=draws.pop("seed"), **draws, sensing_delay_max=float(delay))
 
 
 def apply(cfg: Config, sc: Scenarios) -> Config:
@@ -397,12 +401,18 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
         )
         nominal = base.plant
     actuator, nominal_actuator = base.actuator_params, None
+    sim, sensing_delay = base.sim, None
     if sc.airframe is not None:
         plant, actuator = _perturb_airframe(plant, actuator, {k: cast(v) for k, v in sc.airframe.items()})
         nominal, nominal_actuator = base.plant, base.actuator_params
+        if sc.sensing_delay_max > 0:
+            sensing_delay = cast(sc.airframe["delay"])
+            sim = dataclasses.replace(sim, sensing_delay_max=sc.sensing_delay_max)
     noise = None if sc.noise is None else D.MeasurementNoise(cast(sc.noise["std"]), sc.seed)
     return dataclasses.replace(
         base,
+        sim=sim,
+        sensing_delay=sensing_delay,
         x0=x0,
         disturbance=dist,
         plant=plant,

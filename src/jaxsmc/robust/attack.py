@@ -15,7 +15,8 @@ starts in one batch, random search and CMA-ES, each spending a budget of scenari
   projected and rolled out in one batch.
 
 All three keep the ``keep`` worst points found (:class:`Worst`) and a history of the worst cost
-against the rollouts spent.
+against the rollouts spent and the seconds, compilation excluded (each method's programs are
+compiled ahead of its clock; :attr:`Context.compile_seconds` holds how long that took).
 """
 
 from __future__ import annotations
@@ -153,6 +154,31 @@ class Context:
                 f"--starts {self.starts}: must be a positive multiple of the {len(self.devices)} device(s)"
             )
         self._fns = {}
+        self.compile_seconds = {}
+
+    def _call(self, key: tuple, cfg: Config, p: Z.Point):
+        """The compiled function ``key`` (:meth:`ready` compiles it on first use) applied to
+        ``cfg``, the points and the scale."""
+        self.ready(*key)
+        fn, compiled = self._fns[key]
+        out = compiled(*fn.place(cfg, _host(p), self._scale()))
+        return jax.tree.map(np.asarray, out) if fn.multi else out
+
+    def ready(self, kind: str, n: int) -> None:
+        """Compile the ``kind`` ("fwd" or "grad") function for batches of ``n`` now, so that an
+        attack's seconds count the search, not the compilation."""
+        key = (kind, n)
+        if key not in self._fns:
+            cfg = self._grad_cfg() if kind == "grad" else self.cfg
+            build = make_cost_and_grad if kind == "grad" else make_cost_fn
+            fn = build(cfg, self.dset, self.cost_fn(), self.example(n), self.devices, self.tile)
+            args = fn.place(cfg, _host(self.example(n)), self._scale())
+            t = time.perf_counter()
+            self._fns[key] = (fn, fn.jitted.lower(*args).compile())
+            self.compile_seconds[kind] = time.perf_counter() - t
+
+    def _grad_cfg(self) -> Config:
+        return dataclasses.replace(self.cfg, ops=surrogates.make("ste"))
 
     def cost_fn(self) -> Callable:
         return C.get(self.cost) if isinstance(self.cost, str) else self.cost
@@ -166,22 +192,11 @@ class Context:
 
     def forward(self, p: Z.Point) -> np.ndarray:
         """Exact cost of each point (numpy ``(B,)``)."""
-        key = ("fwd", p.n)
-        if key not in self._fns:
-            self._fns[key] = make_cost_fn(
-                self.cfg, self.dset, self.cost_fn(), self.example(p.n), self.devices, self.tile
-            )
-        return np.asarray(self._fns[key](self.cfg, _host(p), self._scale()))
+        return np.asarray(self._call(("fwd", p.n), self.cfg, p))
 
     def grad(self, p: Z.Point):
         """Cost of each point and its gradient (exact forward, ``ste`` backward)."""
-        key = ("grad", p.n)
-        cfg = dataclasses.replace(self.cfg, ops=surrogates.make("ste"))
-        if key not in self._fns:
-            self._fns[key] = make_cost_and_grad(
-                cfg, self.dset, self.cost_fn(), self.example(p.n), self.devices, self.tile
-            )
-        return self._fns[key](cfg, _host(p), self._scale())
+        return self._call(("grad", p.n), self._grad_cfg(), p)
 
 
 def _host(p: Z.Point) -> Z.Point:
@@ -240,6 +255,7 @@ def gradient_attack(
     if resume:
         worst, hist, it0, p = resume["worst"], resume["history"], resume["iter"], resume["points"]
         t_before = hist[-1]["seconds"] if hist else 0.0
+    ctx.ready("grad", ctx.starts)
     t0 = time.perf_counter()
     done = it0
     try:
@@ -279,6 +295,7 @@ def random_attack(
     if resume:
         worst, hist, b0 = resume["worst"], resume["history"], resume["iter"]
         t_before = hist[-1]["seconds"] if hist else 0.0
+    ctx.ready("fwd", ctx.starts)
     t0 = time.perf_counter()
     done = b0
     try:
@@ -341,6 +358,7 @@ def cmaes_attack(
         for i in range(n_inst)
     ]
     seeds = np.asarray(Z.sample(dset, jax.random.fold_in(jax.random.key(seed), 4), pad).seed)
+    ctx.ready("fwd", pad)
     t0 = time.perf_counter()
     done = g0
     try:

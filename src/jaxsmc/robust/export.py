@@ -15,6 +15,9 @@ One file per scenario, with every parameter another simulator needs to replay it
   (x, ẋ, y, ẏ, z, ż, φ, φ̇, θ, θ̇, ψ, ψ̇);
 * ``[noise]``: ``std`` per group (position, velocity, angle, rate) and the noise stream's
   ``seed`` (:mod:`jaxsmc.dynamics.noise`);
+* ``[airframe]`` (a set with an airframe table only): the airframe draw by key, in the units of the
+  scenario family of that name (:mod:`jaxsmc.batch.scenarios`: factors of the motor time
+  constants, relative changes, the minimum thrust's share, the sensing delay in s);
 * ``[set]``: the bounds the scenario was searched in; ``[config]``: the whole simulator config
   (the gains attacked included).
 """
@@ -62,6 +65,10 @@ def scenario_dict(
             "step_time": col(p.step_time)[c].tolist(),
             "step_size": col(p.step_size)[c].tolist(),
         }
+    extra = {}
+    if dset.airframe:
+        draws = dset.airframe_draws(col(p.airframe))
+        extra["airframe"] = {k: (v.tolist() if np.ndim(v) else float(v)) for k, v in draws.items()}
     return {
         "meta": {
             "method": method,
@@ -84,6 +91,7 @@ def scenario_dict(
         },
         "initial": {"offset": col(p.offset).tolist()},
         "noise": {"std": col(p.noise).tolist(), "seed": int(np.asarray(p.seed)[i])},
+        **extra,
         "set": dset.to_toml(),
         "config": raw,
     }
@@ -119,6 +127,7 @@ def read(path: str | Path) -> dict:
         drag=arr(t["model"]["drag"]),
         offset=arr(t["initial"]["offset"]),
         noise=arr(t["noise"]["std"]),
+        airframe=arr(_airframe_column(dset, t.get("airframe"), path)),
         seed=jnp.asarray([t["noise"]["seed"]], jnp.uint32),
     )
     return {
@@ -131,3 +140,17 @@ def read(path: str | Path) -> dict:
         "dtype": t["meta"]["dtype"],
         "meta": t["meta"],
     }
+
+
+def _airframe_column(dset: Z.DisturbanceSet, table: dict | None, path) -> np.ndarray:
+    """The ``[airframe]`` table of a scenario file as the point's coordinates ``(n,)``."""
+    if not dset.airframe:
+        return np.zeros((0,))
+    if not isinstance(table, dict):
+        raise ConfigError(f"scenario file {str(path)!r}: its set has an airframe; the file has no [airframe]")
+    vals = []
+    for key, _, _ in dset.airframe:
+        if key not in table:
+            raise ConfigError(f"scenario file {str(path)!r}: airframe.{key} is missing")
+        vals.extend(np.atleast_1d(np.asarray(table[key], np.float64)).tolist())
+    return np.asarray(vals)

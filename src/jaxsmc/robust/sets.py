@@ -25,7 +25,12 @@ Besides the disturbance, a point holds the model mismatch (relative :math:`\delt
 inertias and drags, each in its range; the controller keeps the nominal model), offsets of the
 initial state (position m, velocity m/s, angle rad, rate rad/s, each in its range) and the standard
 deviation of the measurement noise per group (position, velocity, angle, rate; in
-:math:`[0, \sigma_{max}]`; its stream is fixed by the point's ``seed``).
+:math:`[0, \sigma_{max}]`; its stream is fixed by the point's ``seed``). A set with an
+``[airframe]`` table also searches the airframe uncertainty of the scenario family of that name
+(:mod:`jaxsmc.batch.scenarios`: motor time constants up and down, thrust and torque coefficients,
+mass, inertia, arm, thrust limits, drag, sensing delay, each in its range, with the family's
+defaults for the keys it leaves out; the controller keeps the nominal airframe); it composes with
+``[model]``'s mismatch, which an airframe set usually sets to zero.
 
 :func:`project` maps any point into the set: every coordinate clipped into its box, phases wrapped
 into :math:`[0, 2\pi)`, then per channel the amplitudes and step sizes scaled by
@@ -51,8 +56,22 @@ from ..sim.config import Config, read_toml
 
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 OFFSET_GROUPS = ("position", "velocity", "angle", "rate")
-FLOATS = ("amp", "omega", "phase", "step_time", "step_size", "mass", "inertia", "drag", "offset", "noise")
+FLOATS = (
+    "amp",
+    "omega",
+    "phase",
+    "step_time",
+    "step_size",
+    "mass",
+    "inertia",
+    "drag",
+    "offset",
+    "noise",
+    "airframe",
+)
 """The coordinates of a point that an attack moves (``seed`` is fixed)."""
+AIRFRAME_SIZES = {"inertia": 3, "drag": 6}
+"""Coordinates of an airframe key (the others have one)."""
 
 TWO_PI = 2.0 * math.pi
 
@@ -65,7 +84,8 @@ class DisturbanceSet:
     (6-tuples); omega, step_time: ranges of the angular frequencies (rad/s) and step times (s);
     rise: the ramp's rise time :math:`\\tau` (s); mass, inertia, drag: ranges of the relative
     mismatch; position, velocity, angle, rate: ranges of the initial offsets; noise: the largest
-    noise standard deviation per group (position, velocity, angle, rate).
+    noise standard deviation per group (position, velocity, angle, rate); airframe: the ranges of
+    the airframe family's keys, in its order (empty: the airframe is the config's).
     """
 
     K: int = 3
@@ -83,6 +103,7 @@ class DisturbanceSet:
     angle: tuple = (0.0, 0.0)
     rate: tuple = (0.0, 0.0)
     noise: tuple = (0.0, 0.0, 0.0, 0.0)
+    airframe: tuple = ()  # ((key, lo, hi), ...) of every key of the airframe family; () : none
 
     @property
     def tau(self) -> float:
@@ -111,6 +132,7 @@ class DisturbanceSet:
             "drag": full(self.drag[0], (6,)),
             "offset": off_lo,
             "noise": full(0.0, (4,)),
+            "airframe": self._airframe_bounds(1),
         }
         hi = {
             "amp": np.broadcast_to(Dc, (6, K)).copy(),
@@ -123,14 +145,36 @@ class DisturbanceSet:
             "drag": full(self.drag[1], (6,)),
             "offset": off_hi,
             "noise": np.asarray(self.noise, np.float64),
+            "airframe": self._airframe_bounds(2),
         }
         return lo, hi
+
+    def _airframe_bounds(self, i: int) -> np.ndarray:
+        """Lower (``i`` = 1) or upper (2) bounds of the airframe coordinates, ``(n,)``."""
+        return np.asarray(
+            [r[i] for r in self.airframe for _ in range(AIRFRAME_SIZES.get(r[0], 1))], np.float64
+        ).reshape(-1)
+
+    def airframe_draws(self, a) -> dict:
+        """The airframe coordinates ``(n, *batch)`` of a point as the family's draws by key."""
+        out, i = {}, 0
+        for key, _, _ in self.airframe:
+            size = AIRFRAME_SIZES.get(key, 1)
+            out[key] = a[i : i + size] if key in AIRFRAME_SIZES else a[i]
+            i += size
+        return out
+
+    @property
+    def airframe_spec(self) -> dict:
+        """The airframe ranges as a scenario family table (``{key: [lo, hi]}``)."""
+        return {k: [lo, hi] for k, lo, hi in self.airframe}
 
     def dim(self) -> int:
         """Number of scalar coordinates of one point."""
         return sum(int(np.size(v)) for v in self.box()[0].values())
 
     def to_toml(self) -> dict:
+        extra = {"airframe": self.airframe_spec} if self.airframe else {}
         return {
             "disturbance": {
                 "K": self.K,
@@ -144,6 +188,7 @@ class DisturbanceSet:
             "model": {k: list(getattr(self, k)) for k in ("mass", "inertia", "drag")},
             "initial": {k: list(getattr(self, k)) for k in OFFSET_GROUPS},
             "noise": dict(zip(OFFSET_GROUPS, self.noise)),
+            **extra,
         }
 
 
@@ -153,7 +198,8 @@ class Point:
 
     amp, omega, phase ``(6, K, B)``; step_time, step_size ``(6, J, B)``; mass ``(B,)``, inertia
     ``(3, B)``, drag ``(6, B)`` (relative); offset ``(12, B)`` (state order); noise ``(4, B)``;
-    seed ``(B,)`` uint32 (the noise stream).
+    airframe ``(n, B)`` (the set's airframe keys in order, inertia and drag per axis; n = 0 without
+    an airframe table); seed ``(B,)`` uint32 (the noise stream).
     """
 
     amp: jax.Array
@@ -166,6 +212,7 @@ class Point:
     drag: jax.Array
     offset: jax.Array
     noise: jax.Array
+    airframe: jax.Array
     seed: jax.Array
 
     @property
@@ -294,9 +341,10 @@ def disturbance(dset: DisturbanceSet, p: Point, dtype):
 
 def apply(dset: DisturbanceSet, cfg: Config, p: Point) -> Config:
     """The batched config of the points ``p`` on top of the unbatched ``cfg``: the scenario
-    machinery of :func:`jaxsmc.batch.scenarios.apply` (model mismatch, initial offsets, noise),
-    with the set's disturbance replacing the preset's."""
+    machinery of :func:`jaxsmc.batch.scenarios.apply` (model mismatch, initial offsets, noise,
+    the airframe), with the set's disturbance replacing the preset's."""
     std = jnp.stack([p.noise[0], p.noise[1]] * 3 + [p.noise[2], p.noise[3]] * 3, axis=0)
+    delay_max = dset.airframe_spec.get("delay", [0.0, 0.0])[1]
     sc = S.Scenarios(
         index=jnp.zeros(p.seed.shape, jnp.int32),
         seed=p.seed,
@@ -304,6 +352,8 @@ def apply(dset: DisturbanceSet, cfg: Config, p: Point) -> Config:
         model={"mass": p.mass, "inertia": p.inertia, "drag": p.drag},
         initial={"offset": p.offset},
         noise=None if not any(dset.noise) else {"std": std},
+        airframe=dset.airframe_draws(p.airframe) if dset.airframe else None,
+        sensing_delay_max=float(delay_max),
     )
     out = S.apply(cfg, sc)
     return dataclasses.replace(out, disturbance=disturbance(dset, p, cfg.x0.dtype))
@@ -323,6 +373,7 @@ _SECTIONS = {
     "model": ("mass", "inertia", "drag"),
     "initial": OFFSET_GROUPS,
     "noise": OFFSET_GROUPS,
+    "airframe": tuple(S.FAMILIES["airframe"]),
 }
 
 
@@ -367,7 +418,9 @@ def from_dict(raw: dict) -> DisturbanceSet:
     """A validated set from its TOML tables (any key may be left out: the defaults of
     :class:`DisturbanceSet`); errors name the field and the allowed range."""
     if not isinstance(raw, dict):
-        raise ConfigError("disturbance set: expected tables [disturbance], [model], [initial], [noise]")
+        raise ConfigError(
+            "disturbance set: expected tables [disturbance], [model], [initial], [noise], [airframe]"
+        )
     base = DisturbanceSet()
     kw = {}
     for sec, table in raw.items():
@@ -415,6 +468,9 @@ def from_dict(raw: dict) -> DisturbanceSet:
                 raise ConfigError(f"noise.{k}: expected a standard deviation >= 0, got {v!r}")
             noise[i] = float(v)
     kw["noise"] = tuple(noise)
+    if "airframe" in raw:  # the scenario family's checks and defaults
+        table = S.validate_spec({"airframe": raw["airframe"]})["airframe"]
+        kw["airframe"] = tuple((k, float(lo), float(hi)) for k, (lo, hi) in table.items())
     out = dataclasses.replace(base, **kw)
     if out.K == 0 and out.J == 0:
         raise ConfigError("disturbance: K and J are both 0 (no disturbance to search)")

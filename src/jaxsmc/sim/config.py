@@ -477,6 +477,7 @@ class SimSettings:
     substeps: int = 1
     delay: int = 0
     tilt_bound: float = 0.0
+    sensing_delay_max: float = 0.0  # s: the largest per-scenario Config.sensing_delay (a family's bound)
 
     @property
     def T(self) -> float:
@@ -495,9 +496,11 @@ class Config:
     gains; ``wn`` the command-filter frequency; ``x0``, ``reference``, ``disturbance``,
     ``metrics``, ``divergence_bound``;
     ``noise`` (a :class:`~jaxsmc.dynamics.disturbances.MeasurementNoise` or None) corrupts what
-    the controller sees. Static: ``sim``; ``ops`` chooses exact laws or differentiable surrogates
-    (:mod:`jaxsmc.control.surrogates`). How a rollout is differentiated is not part of the config:
-    it is the ``adjoint`` passed to :func:`~jaxsmc.sim.rollout.rollout`.
+    the controller sees; ``sensing_delay`` (s, per scenario, or None; at most
+    ``sim.sensing_delay_max``) delays it on top of ``sim.delay``. Static: ``sim``; ``ops``
+    chooses exact laws or differentiable surrogates (:mod:`jaxsmc.control.surrogates`). How a
+    rollout is differentiated is not part of the config: it is the ``adjoint`` passed to
+    :func:`~jaxsmc.sim.rollout.rollout`.
     """
 
     plant: Any
@@ -516,6 +519,7 @@ class Config:
     nominal: Any = None
     nominal_actuator: Any = None
     noise: Any = None
+    sensing_delay: Any = None
     scale: ScenarioScale = ScenarioScale(1.0, 1.0, 1.0)
     ops: Ops = EXACT
 

@@ -6,7 +6,9 @@ At sample :math:`k`, :math:`t_k = k\,\Delta t` (SPEC, discrete-time semantics):
 
 1. sensing: the controller sees :math:`y_{k-\delta}` = ``plant.observe``:math:`(x_{k-\delta})`,
    plus measurement noise if the config has any, with :math:`\delta` = ``sim.delay`` samples
-   (before :math:`t = \delta\,\Delta t` it sees :math:`y_0`);
+   (before :math:`t = \delta\,\Delta t` it sees :math:`y_0`); a config with a per-scenario
+   ``sensing_delay`` :math:`\tau_s` (s, a scenario family's draw) adds it, a fraction of a sample
+   interpolated linearly between the two samples around :math:`t_k - \tau_s` (:func:`_delayed`);
 2. the controller reads it, the reference and its memory and returns its command, its
    signals (errors, :math:`S_k`, ...) and its next memory, all from values at step :math:`k`;
 3. over :math:`[t_k, t_k + \Delta t]` the command is held and the plant is sub-stepped
@@ -99,7 +101,7 @@ class Carry(NamedTuple):
     ctrl: Any
     act: Any  # actuator memory, () for the ideal actuator
     dist: Any  # disturbance memory (gust filter state), () when stateless
-    seen: Any  # the last `delay` measurements (delay, n, *batch), oldest first; () without delay
+    seen: Any  # the last delay_buffer() measurements (L, n, *batch), oldest first; () without delay
     acc: M.Accumulator
     diverged: jax.Array
     t_div: jax.Array
@@ -137,11 +139,30 @@ UNROLL = 4
 """Plant sub-steps per sample up to which the sub-steps are unrolled (a ``fori_loop`` above)."""
 
 
+def delay_buffer(cfg: Config) -> int:
+    """Past measurements the loop keeps: ``sim.delay``, plus the samples that the largest
+    per-scenario sensing delay (``sim.sensing_delay_max``, s) spans when the config has one."""
+    extra = 0 if cfg.sensing_delay is None else math.ceil(cfg.sim.sensing_delay_max / cfg.sim.dt - 1e-9)
+    return cfg.sim.delay + extra
+
+
 def _delayed(cfg: Config, buf, seen):
-    """``(what the controller sees, next buffer)``: the measurement ``sim.delay`` samples ago."""
-    if cfg.sim.delay == 0:
+    r"""``(what the controller sees, next buffer)``: the measurement ``sim.delay`` samples ago;
+    with a per-scenario ``sensing_delay`` :math:`\tau_s`, the delay is
+    :math:`\delta = \text{delay} + \tau_s/\Delta t` samples and the controller sees
+    :math:`\sum_j \max(0, 1 - |j - \delta|)\, y_{k-j}`, the linear interpolation between the
+    samples around :math:`t_k - \delta\,\Delta t` (exactly :math:`y_{k-\delta}` for a whole
+    :math:`\delta`). ``buf`` holds the :func:`delay_buffer` last measurements, oldest first."""
+    if not delay_buffer(cfg):
         return seen, buf
-    return buf[0], jnp.concatenate([buf[1:], seen[None]])
+    if cfg.sensing_delay is None:
+        return buf[0], jnp.concatenate([buf[1:], seen[None]])
+    hist = jnp.concatenate([buf, seen[None]])  # hist[L - j] = y_{k-j}
+    L = hist.shape[0] - 1
+    delta = cfg.sim.delay + cfg.sensing_delay / cfg.sim.dt
+    ago = jnp.arange(L, -1, -1, dtype=seen.dtype).reshape((L + 1,) + (1,) * (seen.ndim - 1))
+    w = jnp.maximum(0.0, 1.0 - jnp.abs(ago - delta))  # (L + 1, *batch): hat weights per sample
+    return jnp.sum(w[:, None] * hist, axis=0), hist[1:]
 
 
 def _prepare(cfg: Config, u, signals):
@@ -262,7 +283,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
                 return plant_step(*xa, cmd, t_j, c.dist)[:2]
 
             x, act_state = jax.lax.fori_loop(1, n_sub, sub, (x, act_state))
-        if cfg.noise is not None or cfg.sim.delay:  # the true tracking errors
+        if cfg.noise is not None or delay_buffer(cfg):  # the true tracking errors
             sig = {
                 **sig,
                 "e": sig["e"] - (tracked_rows(plant, seen) - tracked_rows(plant, y)),
@@ -311,7 +332,7 @@ def init_carry(cfg: Config) -> Carry:
     act_state = act.init(u0, cfg.actuator_params)
     h = cfg.sim.dt / cfg.sim.substeps
     U0, _, act_info = act.step(act_state, _prepare(cfg, u0, sig), cfg.actuator_params, h, cfg.ops)
-    d = cfg.sim.delay
+    d = delay_buffer(cfg)
     carry = Carry(
         x=x0,
         ctrl=cs,

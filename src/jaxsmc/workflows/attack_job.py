@@ -19,6 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from ..batch import scenarios as S
 from ..batch.evaluate import select_devices
 from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json, write_npz
@@ -108,7 +109,8 @@ def budget_table(history: list[dict], starts: int, budget: int, cost: str) -> st
     marks = sorted({*(starts * 2**i for i in range(int(math.log2(max(budget // starts, 1))) + 1)), budget})
     methods = list(dict.fromkeys(r["method"] for r in history))
     lines = [
-        f"Worst {cost} found against the rollout budget (seconds on this host in brackets).",
+        f"Worst {cost} found against the rollout budget (seconds of search on this host in brackets, "
+        "compilation excluded).",
         "",
         "| rollouts | " + " | ".join(methods) + " |",
         "|---|" + "---|" * len(methods),
@@ -167,6 +169,8 @@ def run_attack(
     if keep < 1:
         raise ConfigError(f"--keep {keep}: must be at least 1")
     A.check_budget(budget, starts)
+    if dset.airframe:  # every draw must hover, on a rotor airframe
+        S.check_airframe({"airframe": dset.airframe_spec}, raw)
     devs = select_devices(devices)
     out = Path(out)
     cfg = build(raw)
@@ -209,6 +213,11 @@ def run_attack(
         }
         if p is not None:
             kw["resume"] = p
+        kind = "grad" if m == "gradient" else "fwd"
+        if kind not in ctx.compile_seconds:
+            log(f"{m}: compiling the {'gradient' if kind == 'grad' else 'forward'} of {starts} rollouts ...")
+            ctx.ready(kind, starts)
+            log(f"{m}: compiled in {ctx.compile_seconds[kind]:.0f} s; searching")
         try:
             worst, hist = A.run_method(ctx, m, budget, **kw)
         except A.AttackInterrupted as stop:
@@ -229,13 +238,17 @@ def run_attack(
         m: {"worst": float(w.values[0]), "rollouts": h[-1]["rollouts"], "seconds": h[-1]["seconds"]}
         for m, (w, h, _) in results.items()
     }
+    compile_s = {k: round(v, 1) for k, v in ctx.compile_seconds.items()}
     found = {m: s["worst"] for m, s in summary.items()}
     if not is_writer():
         return {"worst": found, "table": table, "paths": []}
     paths += [
         atomic_write(out / "history.csv", _history_csv(history)),
         atomic_write(out / "table.md", table),
-        write_json(out / "summary.json", {"cost": cost, "scale": scale, "methods": summary}),
+        write_json(
+            out / "summary.json",
+            {"cost": cost, "scale": scale, "methods": summary, "compile_seconds": compile_s},
+        ),
     ]
     if figures:
         from ..robust import plots as RP
