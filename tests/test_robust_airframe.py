@@ -98,3 +98,18 @@ def test_an_airframe_that_cannot_hover_or_has_no_rotors_is_one_line_exit_2(
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
     assert not (out / "worst").exists()
+
+
+def test_rest_starts_are_offsets_from_the_reference_start_scaled_like_the_family():
+    dset = Z.from_dict({"disturbance": {"K": 1, "J": 0}, "initial": {"rest": True, "position": [-1.0, 1.0]}})
+    assert Z.from_dict(dset.to_toml()).rest
+    cfg = jaxsmc.build(jaxsmc.load("crazyflie"), np.float64)
+    p = Z.sample(dset, jax.random.key(2), 8, np.float64)
+    x0 = np.asarray(Z.apply(dset, cfg, p).x0)
+    start = np.asarray(jaxsmc.control.references.at(cfg.reference, np.float64(0.0))[0])[:3]
+    length = float(cfg.scale.length)
+    off = np.asarray(p.offset)
+    np.testing.assert_allclose(x0[[0, 2, 4]], start[:, None] + length * off[[0, 2, 4]], atol=1e-12)
+    np.testing.assert_array_equal(x0[[1, 3, 5, 6, 7, 8, 9, 11]], 0.0)
+    with pytest.raises(ConfigError, match="initial.rest: expected true or false"):
+        Z.from_dict({"initial": {"rest": 1}})

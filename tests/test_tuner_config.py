@@ -48,3 +48,28 @@ def test_the_tuned_gains_come_from_the_base_controllers_table():
     with pytest.raises(ConfigError, match="'lam1' is not a tunable gain"):
         TC.validate({**pid, "tune": {"params": ["lam1"]}})
     assert TC.controller_name(TC.default_config()) == "itsmc"
+
+
+def test_the_long_horizon_check_needs_two_windows_and_whole_starts():
+    with pytest.raises(ConfigError, match=r"eval.long_T: 0 \(no long-horizon check\) or at least 20 s"):
+        TC.validate({"eval": {"long_T": 15.0}})
+    with pytest.raises(ConfigError, match="eval.long_starts: expected an integer"):
+        TC.validate({"eval": {"long_T": 60.0, "long_starts": 1.5}})
+    assert TC.validate({"eval": {"long_T": 60.0}})["eval"]["long_starts"] == 8
+
+
+def test_tune_checks_every_candidate_over_the_long_horizon():
+    import jax
+    from tiny_tuning import tiny
+
+    from jaxsmc.tuner.run import Run
+    from jaxsmc.workflows import tune_job
+
+    lines = []
+    run = Run(tiny(eval={"long_T": 20.0, "long_starts": 1}), jax.devices()[:1], log=lines.append)
+    out = tune_job._long_horizon(run, {"paper": run.u0, "tuned": run.u0}, "tuned", lines.append)
+    assert set(out) == {"paper", "tuned"} and out["paper"]["T"] == 20.0
+    assert out["paper"]["chatter_first"] == out["tuned"]["chatter_first"]  # the same gains
+    assert any(s.startswith("long-horizon check of the tuned gains") for s in lines)
+    assert sum("long horizon 20 s, 1 rest starts" in s for s in lines) == 2
+    assert tune_job._long_horizon(Run(tiny(), jax.devices()[:1]), {"a": run.u0}, "a", print) == {}

@@ -10,7 +10,11 @@ group one test, all on the exact controller, ``--n`` scenarios of the ``test`` s
   ``--set`` overrides: another identification of the same airframe that the tuning never saw);
 * ``60 s``: ``--long`` starts at rest on the nominal airframe over 60 s: failures, the largest zeta1
   at the end and the chattering of the last 10 s over the first 10 s' (median)
-  (:mod:`long_horizon`).
+  (:mod:`jaxsmc.batch.long_horizon`);
+* ``attack``: the worst case that ``jaxsmc attack`` finds in the set ``--attack`` (a disturbance set
+  with an ``[airframe]`` table) with the gradient method, ``--attack-budget`` rollouts in batches of
+  64, on the ``divergence`` cost (below 1: no failure found, the margin; above 1: a failure at
+  t = (2 - c) T).
 
 Per test: failure rate (divergence or a tumble), position ITAE mean, chattering (U2 + U3 total
 variation, N m/s, mean) and the share of samples with the rotors saturated.
@@ -50,6 +54,32 @@ def measure(preset: str, over: list, gains: str | None, spec: dict, n: int, T: f
     }
 
 
+def attack(preset: str, over: list, gains: str | None, bounds: str, budget: int, seed: int) -> dict:
+    import tempfile
+
+    import jaxsmc
+    from jaxsmc.robust import sets as Z
+    from jaxsmc.workflows import attack_job as AJ
+
+    raw = jaxsmc.load(preset, overrides=over, gains_file=gains or None)
+    with tempfile.TemporaryDirectory() as out:
+        res = AJ.run_attack(
+            raw,
+            out,
+            dset=Z.load_set(bounds),
+            cost="divergence",
+            methods=("gradient",),
+            budget=budget,
+            starts=64,
+            seed=seed,
+            keep=1,
+            figures=False,
+            log=lambda s: None,
+        )
+    c = res["worst"]["gradient"]
+    return {"worst": c, "t_fail": (2 - c) * float(raw["sim"]["T"]) if c > 1 else None}
+
+
 def _row(text: str) -> tuple[str, list[str], str]:
     """``LABEL:SET;SET:GAINS`` (``--set`` overrides separated by ';'; an empty part is none)."""
     label, over, gains = (text.split(":", 2) + ["", ""])[:3]
@@ -57,9 +87,9 @@ def _row(text: str) -> tuple[str, list[str], str]:
 
 
 def main(argv=None):
-    import long_horizon
-
+    import jaxsmc
     from jaxsmc.batch import evaluate as E
+    from jaxsmc.batch import long_horizon as LH
     from jaxsmc.batch import scenarios as S
 
     E.configure_cpu_devices()
@@ -72,6 +102,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=1024)
     ap.add_argument("--T", type=float, default=10.0)
     ap.add_argument("--long", type=int, default=8, help="starts of the 60 s check (0: none)")
+    ap.add_argument("--attack", default=None, metavar="SET.toml", help="attack set (none: no attack column)")
+    ap.add_argument("--attack-budget", type=int, default=1280, help="gradient attack rollouts")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="Markdown file, rewritten after every row")
     a = ap.parse_args(argv)
@@ -94,8 +126,9 @@ def main(argv=None):
         "",
         f"```bash\n{command}\n```",
         "",
-        f"| gains | {head} | 60 s fail | 60 s max zeta1 | 60 s chatter last/first |",
-        "|---|" + "---|" * (4 * len(tests) + 3),
+        f"| gains | {head} | 60 s fail | 60 s max zeta1 | 60 s chatter last/first |"
+        + (" attack worst |" if a.attack else ""),
+        "|---|" + "---|" * (4 * len(tests) + 3 + bool(a.attack)),
     ]
     for text in a.row:
         label, over, gains = _row(text)
@@ -104,13 +137,17 @@ def main(argv=None):
             r = measure(a.preset, over + extra, gains, spec, a.n, a.T, a.seed)
             cells += [f"{r['failure']:.1%}", f"{r['itae']:.3g}", f"{r['chatter']:.3g}", f"{r['sat']:.1%}"]
         if a.long:
-            lh = long_horizon.measure(a.preset, over, 60.0, a.long, a.seed, gains or None)
-            z = lh.get("zeta1_max_at_60")
+            raw = jaxsmc.load(a.preset, overrides=[*over, "sim.T=60"], gains_file=gains or None)
+            lh = LH.check(jaxsmc.build(raw), a.long, seed=a.seed)
+            z, med = lh["zeta1_end"], lh["chatter_ratio_median"]
             cells += [
                 f"{lh['failed']}/{a.long}",
                 f"{max(z):.3g}" if z else "-",
-                f"{np.median(lh['chatter_ratio']):.3g}" if lh["failed"] == 0 else "-",
+                f"{med:.3g}" if lh["failed"] == 0 else "-",
             ]
+        if a.attack:
+            w = attack(a.preset, over, gains, a.attack, a.attack_budget, a.seed)
+            cells.append(f"{w['worst']:.3g}" + (f" (fails at {w['t_fail']:.1f} s)" if w["t_fail"] else ""))
         line = f"| {label} | " + " | ".join(cells) + " |"
         print(line, flush=True)
         lines.append(line)

@@ -139,6 +139,8 @@ def cmd_evaluate(args):
             chunk=args.chunk,
             memory_budget=args.memory_budget,
             replays=args.replays,
+            long_T=args.long,
+            long_starts=args.long_starts,
             progress=_progress_printer("chunks"),
         )
     except W.EvaluationInterrupted as stop:

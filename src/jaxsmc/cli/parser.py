@@ -224,6 +224,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--replays", type=int, default=3, metavar="K", help="re-simulate and draw the K worst scenarios"
     )
+    p.add_argument(
+        "--long",
+        type=float,
+        default=0.0,
+        metavar="T",
+        help="also the long-horizon check: rest starts over T s (at least 20; 0: none), adaptive "
+        "gains and chattering at the end against the first 10 s (long_horizon.json)",
+    )
+    p.add_argument("--long-starts", type=int, default=8, metavar="N", help="starts of the long-horizon check")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=C.cmd_evaluate)
 

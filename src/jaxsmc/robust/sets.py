@@ -23,7 +23,9 @@ differentiable in :math:`t_{ij}` and :math:`s_{ij}`.
 
 Besides the disturbance, a point holds the model mismatch (relative :math:`\delta` of mass,
 inertias and drags, each in its range; the controller keeps the nominal model), offsets of the
-initial state (position m, velocity m/s, angle rad, rate rad/s, each in its range) and the standard
+initial state (position m, times the config's ``[scale] length``, velocity m/s, angle rad, rate
+rad/s, each in its range; from ``sim.x0``, or with ``initial.rest`` from a start at rest at the
+reference's starting point, as the ``rest`` scenario family starts) and the standard
 deviation of the measurement noise per group (position, velocity, angle, rate; in
 :math:`[0, \sigma_{max}]`; its stream is fixed by the point's ``seed``). A set with an
 ``[airframe]`` table also searches the airframe uncertainty of the scenario family of that name
@@ -85,7 +87,9 @@ class DisturbanceSet:
     rise: the ramp's rise time :math:`\\tau` (s); mass, inertia, drag: ranges of the relative
     mismatch; position, velocity, angle, rate: ranges of the initial offsets; noise: the largest
     noise standard deviation per group (position, velocity, angle, rate); airframe: the ranges of
-    the airframe family's keys, in its order (empty: the airframe is the config's).
+    the airframe family's keys, in its order (empty: the airframe is the config's); rest: the
+    offsets are from a start at rest, level, at the reference's starting point (the ``rest``
+    family's start) instead of ``sim.x0``.
     """
 
     K: int = 3
@@ -104,6 +108,7 @@ class DisturbanceSet:
     rate: tuple = (0.0, 0.0)
     noise: tuple = (0.0, 0.0, 0.0, 0.0)
     airframe: tuple = ()  # ((key, lo, hi), ...) of every key of the airframe family; () : none
+    rest: bool = False  # offsets from a start at rest at the reference's start, not from sim.x0
 
     @property
     def tau(self) -> float:
@@ -186,7 +191,7 @@ class DisturbanceSet:
                 "rise": self.tau,
             },
             "model": {k: list(getattr(self, k)) for k in ("mass", "inertia", "drag")},
-            "initial": {k: list(getattr(self, k)) for k in OFFSET_GROUPS},
+            "initial": {**{k: list(getattr(self, k)) for k in OFFSET_GROUPS}, "rest": self.rest},
             "noise": dict(zip(OFFSET_GROUPS, self.noise)),
             **extra,
         }
@@ -352,6 +357,7 @@ def apply(dset: DisturbanceSet, cfg: Config, p: Point) -> Config:
         model={"mass": p.mass, "inertia": p.inertia, "drag": p.drag},
         initial={"offset": p.offset},
         noise=None if not any(dset.noise) else {"std": std},
+        rest={"offset": jnp.zeros((3,) + p.seed.shape, p.offset.dtype)} if dset.rest else None,
         airframe=dset.airframe_draws(p.airframe) if dset.airframe else None,
         sensing_delay_max=float(delay_max),
     )
@@ -371,7 +377,7 @@ def applier(dset: DisturbanceSet):
 _SECTIONS = {
     "disturbance": ("K", "J", "D", "D_rate", "omega", "step_time", "rise"),
     "model": ("mass", "inertia", "drag"),
-    "initial": OFFSET_GROUPS,
+    "initial": (*OFFSET_GROUPS, "rest"),
     "noise": OFFSET_GROUPS,
     "airframe": tuple(S.FAMILIES["airframe"]),
 }
@@ -459,6 +465,10 @@ def from_dict(raw: dict) -> DisturbanceSet:
     for k in OFFSET_GROUPS:
         if k in ini:
             kw[k] = _range(f"initial.{k}", ini[k], *((-1.5, 1.5) if k == "angle" else (-1e3, 1e3)))
+    if "rest" in ini:
+        if not isinstance(ini["rest"], bool):
+            raise ConfigError(f"initial.rest: expected true or false, got {ini['rest']!r}")
+        kw["rest"] = ini["rest"]
     nz = raw.get("noise", {})
     noise = list(base.noise)
     for i, k in enumerate(OFFSET_GROUPS):

@@ -7,7 +7,8 @@ The sections: ``[base]`` the simulator config tuned (preset, surface or ``""`` f
 own controller, ``set`` overrides, start gains file), ``[tune]`` the tuned gains and their
 bounds, ``[scenarios]`` the scenario family and split sizes, ``[cost]`` the weights and caps of
 :mod:`jaxsmc.tuner.cost`, ``[optim]`` the optimiser and loop of :mod:`jaxsmc.tuner.loop`,
-``[eval]`` the evaluation horizon, ``[baseline]`` the gradient-free baseline of
+``[eval]`` the evaluation horizon and the long-horizon check (``long_T`` s, 0: none, of
+``long_starts`` rest starts, :mod:`jaxsmc.batch.long_horizon`), ``[baseline]`` the gradient-free baseline of
 :mod:`jaxsmc.tuner.baselines` and ``[robust]`` the robust cost (``mode``: ``"none"``, ``"cvar"``
 the CVaR at level ``alpha`` of each minibatch's scenario costs, or ``"minmax"`` the mean cost of a
 pool of ``pool`` scenarios of the disturbance set ``set`` (a TOML file of :mod:`jaxsmc.robust.sets`,
@@ -32,6 +33,7 @@ import tomllib
 from importlib import resources
 
 from ..batch import scenarios as S
+from ..batch.long_horizon import WINDOW as LONG_WINDOW
 from ..control import surrogates
 from ..sim.config import ConfigError, gain_specs, load
 from . import reparam as R
@@ -68,7 +70,7 @@ SCHEMA = {
         "gradient": "reverse",
         "surrogate": "ste",
     },
-    "eval": {"T": 20.0},
+    "eval": {"T": 20.0, "long_T": 0.0, "long_starts": 8},
     "baseline": {"method": "cmaes", "sigma0": 0.5, "popsize": 0, "batch": 0},
     "robust": {
         "mode": "none",
@@ -178,6 +180,13 @@ def validate(raw: dict) -> dict:
                 f"training horizon (optim.horizons[{i}] is {T:g} s)"
             )
     _num("eval.T", out["eval"]["T"], 0.0, lo_open=True)
+    long_T = _num("eval.long_T", out["eval"]["long_T"], 0.0)
+    if 0 < long_T < 2 * LONG_WINDOW:
+        raise ConfigError(
+            f"eval.long_T: 0 (no long-horizon check) or at least {2 * LONG_WINDOW:g} s (two "
+            f"{LONG_WINDOW:g} s windows), got {long_T:g}"
+        )
+    _num("eval.long_starts", out["eval"]["long_starts"], 1, integer=True)
     b = out["baseline"]
     if b["method"] not in ("cmaes", "tpe", "none"):
         raise ConfigError(f"baseline.method: expected 'cmaes', 'tpe' or 'none', got {b['method']!r}")

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..batch import evaluate as E
+from ..batch import long_horizon as LH
 from ..batch import scenarios as S
 from ..batch import summary as SM
 from ..distributed import is_writer, share
@@ -51,6 +52,8 @@ def run_evaluate(
     chunk: int | None = None,
     memory_budget: int = 2 << 30,
     replays: int = 3,
+    long_T: float = 0.0,
+    long_starts: int = 8,
     log: Callable[[str], None] = print,
     progress: Callable | None = None,
 ) -> dict:
@@ -61,10 +64,13 @@ def run_evaluate(
     ``results.csv`` (per scenario), ``summary.json`` and ``summary.md``, the figures and the
     replays of the ``replays`` worst scenarios. An ``out`` holding chunks of the same evaluation
     is continued; one of another evaluation is an error. ``log`` gets the progress lines,
-    ``progress`` each :class:`jaxsmc.batch.evaluate.Progress`. Returns ``summary``, ``resumed``
-    (chunks found) and ``paths``; an interrupt raises :class:`EvaluationInterrupted`. In a run of
-    several processes (:mod:`jaxsmc.distributed`) every process computes its share of every chunk
-    and gets the same summary; process 0 alone reads and writes ``out``."""
+    ``progress`` each :class:`jaxsmc.batch.evaluate.Progress`. ``long_T`` > 0 adds the
+    long-horizon check (:mod:`jaxsmc.batch.long_horizon`, ``long_starts`` rest starts over
+    ``long_T`` s, ``long_horizon.json``). Returns ``summary``, ``resumed`` (chunks found),
+    ``long_horizon`` (the check, or None) and ``paths``; an interrupt raises
+    :class:`EvaluationInterrupted`. In a run of several processes (:mod:`jaxsmc.distributed`)
+    every process computes its share of every chunk and gets the same summary; process 0 alone
+    reads and writes ``out``."""
     spec = S.load_spec(family)
     S.check_airframe(spec, raw)
     if scenarios < 1:
@@ -74,6 +80,7 @@ def run_evaluate(
         raise ConfigError(f"--memory-budget must be positive, got {memory_budget}")
     devs = E.select_devices(devices)
     cfg = build(raw)
+    long_cfg = _long_config(cfg, long_T, long_starts)  # checked before any computation
     dtype = str(cfg.x0.dtype)
     out = Path(out)
     chunk = chunk or E.chunk_size(
@@ -119,8 +126,13 @@ def run_evaluate(
         raise EvaluationInterrupted(chunk_dir, len(list(chunk_dir.glob("chunk_*.npz")))) from None
     cols = {**S.table(scen), **SM.columns(met)}
     summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
+    long = None
+    if long_cfg is not None:
+        log(f"long-horizon check: {long_starts} rest starts over {long_T:g} s ...")
+        long = LH.check(long_cfg, long_starts, seed=seed)
+        log(LH.line(long))
     if not is_writer():
-        return {"summary": summ, "resumed": len(done), "paths": []}
+        return {"summary": summ, "resumed": len(done), "long_horizon": long, "paths": []}
     paths = [
         write_npz(out / "results.npz", **cols),
         atomic_write(out / "results.csv", SM.to_csv(cols)),
@@ -134,7 +146,20 @@ def run_evaluate(
     paths += plots.evaluation_figures(cols, summ, out)
     if replays > 0:
         paths.append(_worst_replays(raw, spec, key, cols, out, replays))
-    return {"summary": summ, "resumed": len(done), "paths": paths}
+    if long is not None:
+        paths.append(write_json(out / "long_horizon.json", long))
+    return {"summary": summ, "resumed": len(done), "long_horizon": long, "paths": paths}
+
+
+def _long_config(cfg, T: float, starts: int):
+    """The config of the long-horizon check (None when ``T`` is 0), validated."""
+    if T == 0:
+        return None
+    if not T >= 2 * LH.WINDOW:
+        raise ConfigError(f"--long: 0 (none) or at least {2 * LH.WINDOW:g} s, got {T:g}")
+    if starts < 1:
+        raise ConfigError(f"--long-starts: must be positive, got {starts}")
+    return LH.at_horizon(cfg, T)
 
 
 def _resume(out: Path, manifest: dict, chunk_dir: Path, log) -> dict:

@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..batch import long_horizon as LH
 from ..batch.evaluate import select_devices
 from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json
 from ..sim.config import apply_gains_file, validate
+from ..tuner import reparam as R
 from ..tuner.baselines import run_baseline
 from ..tuner.config import base_raw
 from ..tuner.loop import gain_values, train
@@ -90,6 +92,12 @@ def run_tune(
         log(f"held-out evaluation: {len(candidates)} gain sets on {tc['scenarios']['test']} test scenarios")
         table = heldout(run, candidates)
         md = heldout_markdown(table, tc["scenarios"]["test"], tc["eval"]["T"], tc["cost"]["tracking"])
+        long = _long_horizon(run, candidates, tuned=list(candidates)[1], log=log)
+        if long:
+            md += (
+                f"\nLong horizon ({tc['eval']['long_T']:g} s, {tc['eval']['long_starts']} rest starts on the "
+                "nominal airframe, jaxsmc.batch.long_horizon):\n\n" + LH.markdown(long)
+            )
         report = report_markdown(run, res, es, md, start)  # evaluates: on every process
     if not is_writer():
         return {"heldout": table, "markdown": md, "step": res["step"], "paths": []}
@@ -99,9 +107,28 @@ def run_tune(
     if es is not None:
         paths.append(atomic_write(out / "gains_baseline.toml", gains_toml(run, es["u"], es["label"])))
     paths.append(write_json(out / "heldout.json", table))
+    if long:
+        paths.append(write_json(out / "long_horizon.json", long))
     paths += _figures(run, res, out, start)
     paths.append(atomic_write(out / "report.md", report))
     return {"heldout": table, "markdown": md, "step": res["step"], "paths": paths}
+
+
+def _long_horizon(run: Run, candidates: dict, tuned: str, log) -> dict:
+    """The long-horizon check (``eval.long_T`` s, ``eval.long_starts`` starts; none when 0) of
+    every candidate's gains; warns when the tuned gains do not pass it."""
+    T, n = run.tc["eval"]["long_T"], run.tc["eval"]["long_starts"]
+    if not T:
+        return {}
+    out = {}
+    for name, u in candidates.items():
+        log(f"long-horizon check of the {name} gains: {n} rest starts over {T:g} s ...")
+        cfg = LH.at_horizon(R.apply(run.cfg(run.tc["eval"]["T"]), run.params, u), T)
+        out[name] = LH.check(cfg, n, seed=run.tc["scenarios"]["seed"])
+        log("  " + LH.line(out[name]))
+    if not out[tuned]["ok"]:
+        log(f"warning: the tuned gains do not pass the {T:g} s long-horizon check")
+    return out
 
 
 def _checkpoint_bytes(out: Path, resume: bool) -> bytes | None:
