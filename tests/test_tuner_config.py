@@ -73,3 +73,35 @@ def test_tune_checks_every_candidate_over_the_long_horizon():
     assert any(s.startswith("long-horizon check of the tuned gains") for s in lines)
     assert sum("long horizon 20 s, 1 rest starts" in s for s in lines) == 2
     assert tune_job._long_horizon(Run(tiny(), jax.devices()[:1]), {"a": run.u0}, "a", print) == {}
+
+
+def _tune_args(*argv):
+    from jaxsmc.cli.parser import build_parser
+
+    args = build_parser().parse_args(["tune", *argv])
+    args.preset_given = args.preset is not None  # as jaxsmc.cli.main does
+    return args
+
+
+def test_tune_set_routes_tuning_keys_to_the_tuning_config_and_the_rest_to_the_simulator():
+    from jaxsmc.cli.commands import tune_config
+
+    tc = tune_config(_tune_args("--set", "optim.steps=7", "plant.m=0.9", "scenarios.family=rest"))
+    assert tc["optim"]["steps"] == 7 and tc["scenarios"]["family"] == "rest"
+    assert tc["base"]["set"][-1] == "plant.m=0.9"
+    with pytest.raises(
+        ConfigError, match=r"unknown key optim.'stepz' \(did you mean 'steps'\?\); known keys: steps"
+    ):
+        tune_config(_tune_args("--set", "optim.stepz=7"))
+    with pytest.raises(ConfigError, match="optim.steps: expected an integer"):
+        tune_config(_tune_args("--set", "optim.steps=1.5"))
+
+
+def test_quick_shrinks_the_run_and_set_applies_after_it():
+    from jaxsmc.cli.commands import tune_config
+
+    tc = tune_config(_tune_args("--config", "tuning/crazyflie.toml", "--quick", "--set", "scenarios.test=8"))
+    assert tc["optim"]["steps"] == 6 and tc["optim"]["horizons"] == [[0, 2.0]]
+    assert tc["scenarios"]["batch"] == 8 and tc["scenarios"]["test"] == 8
+    assert tc["baseline"]["method"] == "none" and tc["eval"]["long_T"] == 0.0
+    assert tc["scenarios"]["family"] == "tuning/scenarios/crazyflie-airframe.toml"  # the rest is kept

@@ -265,18 +265,26 @@ def cmd_bench(args):
 
 def tune_config(args) -> dict:
     """The tuning config of ``jaxsmc tune``: the file (or the packaged default) with the shared
-    options applied to its [base]: --preset, --surface, --set (appended), --gains (start gains)."""
+    options applied to its [base]: --preset, --surface, --gains (start gains) and --set, whose
+    keys of a tuning section (``optim.steps=10``) set the tuning config and the others
+    (``plant.m=0.03``) the simulator's (appended to ``base.set``); then ``--quick``'s size."""
+    from ..tuner import config as TC
+
     raw = read_toml(args.config, "tuning config") if args.config else default_config()
     base = raw.setdefault("base", {})
     if args.preset_given:
         base["preset"] = args.preset
     if args.surface:
         base["surface"] = args.surface
-    if args.overrides:
-        base["set"] = list(base.get("set", [])) + list(args.overrides)
+    own = [o for o in args.overrides if o.partition(".")[0].strip() in TC.SCHEMA]
+    sim = [o for o in args.overrides if o not in own]
+    if sim:
+        base["set"] = list(base.get("set", [])) + sim
     if args.gains:
         base["gains"] = str(args.gains)
-    return validate(raw)
+    if getattr(args, "quick", False):
+        raw = TC.quick(raw)
+    return validate(TC.apply_tuning_overrides(raw, own))
 
 
 def tune_inputs(args) -> tuple[dict, Path]:
@@ -290,9 +298,10 @@ def tune_inputs(args) -> tuple[dict, Path]:
         if (out / "checkpoint.npz").exists():
             raise ConfigError(f"{out} already holds a tuning run; continue it with --resume {out}")
         return tc, out
-    if args.preset_given or args.surface or args.overrides or args.gains:
+    if args.preset_given or args.surface or args.overrides or args.gains or getattr(args, "quick", False):
         raise ConfigError(
-            "--resume takes every setting from DIR/config.toml; drop --preset, --surface, --set and --gains"
+            "--resume takes every setting from DIR/config.toml; drop --preset, --surface, --set, "
+            "--gains and --quick"
         )
     rdir = Path(args.resume)
     if not (rdir / "config.toml").exists():

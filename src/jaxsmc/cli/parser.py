@@ -244,7 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Tune sliding-mode gains on training scenarios, validate with the "
         "exact controller, compare paper, tuned and gradient-free gains on held-out "
         "scenarios. Writes config.toml, history.csv, checkpoint.npz, gains.toml "
-        "(use with --gains), heldout.json, report.md and figures into DIR.",
+        "(use with --gains), heldout.json, report.md and figures into DIR. --set takes keys of "
+        "the tuning config (optim.steps=10, scenarios.family=rest) and of the simulator "
+        "(plant.m=0.03, appended to base.set).",
     )
     p.add_argument(
         "--config",
@@ -257,6 +259,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", default=argparse.SUPPRESS, help=f"run directory (default: {C.TUNE_OUT})"
     )
     p.add_argument("--resume", metavar="DIR", default=None, help="continue an interrupted run")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small run that shows the whole pipeline (6 steps of 8 scenarios at the first "
+        "horizon, 16 validation and 32 held-out scenarios, no baseline); --set applies after it",
+    )
     p.add_argument("--devices", type=int, default=None, metavar="K", help="devices (default all)")
     p.set_defaults(func=C.cmd_tune, preset=None)
 

@@ -28,6 +28,7 @@ cannot go on raises :class:`TuningError`.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 import tomllib
 from importlib import resources
@@ -96,6 +97,49 @@ SCHEMA = {
 
 class TuningError(RuntimeError):
     """The run cannot go on (e.g. most gradients were not finite); the message says why."""
+
+
+QUICK = {
+    "optim": {"steps": 6, "val_every": 3, "checkpoint_every": 3, "warmup": 1},
+    "scenarios": {"batch": 8, "val": 16, "test": 32},
+    "baseline": {"method": "none"},
+    "eval": {"long_T": 0.0},
+}
+"""What ``--quick`` sets (and the first training horizon alone): a run of minutes that shows the
+whole pipeline, not a tuning to ship."""
+
+
+def apply_tuning_overrides(raw: dict, overrides: list[str]) -> dict:
+    """``raw`` (a tuning config, unvalidated) with ``SECTION.KEY=VALUE`` overrides of its own
+    sections (``optim.steps=10``, ``scenarios.family=rest``); values parse as on the simulator's
+    ``--set``. Unknown sections or keys name themselves."""
+    from ..sim.config import parse_value
+
+    raw = copy.deepcopy(raw)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) != 2:
+            raise ConfigError(f"--set {item!r}: expected SECTION.KEY=VALUE")
+        sec, field = parts
+        if sec not in SCHEMA:
+            raise ConfigError(f"--set {item!r}: unknown tuning section {sec!r}; known: {', '.join(SCHEMA)}")
+        if field not in SCHEMA[sec]:
+            near = difflib.get_close_matches(field, SCHEMA[sec], n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise ConfigError(f"unknown key {sec}.{field!r}{hint}; known keys: {', '.join(SCHEMA[sec])}")
+        raw.setdefault(sec, {})[field] = parse_value(value.strip())
+    return raw
+
+
+def quick(raw: dict) -> dict:
+    """``raw`` shrunk to the :data:`QUICK` size, its horizons cut to the first one."""
+    raw = copy.deepcopy(raw)
+    for sec, fields in QUICK.items():
+        raw.setdefault(sec, {}).update(fields)
+    hz = raw["optim"].get("horizons", SCHEMA["optim"]["horizons"])
+    raw["optim"]["horizons"] = [[0, float(hz[0][1])]] if hz else hz
+    return raw
 
 
 def default_config() -> dict:
