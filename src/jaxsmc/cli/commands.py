@@ -65,6 +65,25 @@ def cmd_simulate(args):
     _say(res["paths"], t0)
 
 
+def cmd_airframe_init(args):
+    from ..airframe import write_airframe
+
+    res = write_airframe(args.file, args.source, base=args.base, overrides=args.overrides)
+    raw = res["raw"]
+    a, pl = raw["actuator"], raw["plant"]
+    if a.get("kind") == "rotors":
+        tw = 4 * a["kf"] * a["w_max"] ** 2 / (pl["m"] * pl["g"])
+        print(
+            f"{args.file}: {pl['m'] * 1000:g} g, thrust-to-weight {tw:.3g}, motors {a['tau_up'] * 1000:g} ms"
+        )
+    if res["info"]:
+        print(
+            f"thrust curve: kf w^2 fits drone-models' within {100 * res['info']['kf_fit_error']:.2f} % over "
+            f"{res['info']['rpm'][0]:.0f}-{res['info']['rpm'][1]:.0f} rpm"
+        )
+    print(f"wrote {args.file}; next: jaxsmc simulate --preset {args.file} --out out/{Path(args.file).stem}")
+
+
 def cmd_show_config(args):
     from ..io import _toml_value
     from ..sim.config import resolve_source

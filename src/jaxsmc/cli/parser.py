@@ -173,6 +173,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=C.cmd_show_config)
 
     p = sub.add_parser(
+        "airframe",
+        formatter_class=_Fmt,
+        help="start a new airframe: jaxsmc airframe init FILE --from crazyflie",
+        description="jaxsmc airframe init FILE --from SOURCE writes a starting airframe file that "
+        "extends SOURCE (a packaged preset, a config file, or drone-models:NAME, an identified "
+        "parameter set of the drone-models package on the --base preset), with its plant and "
+        "rotor values, units and start gains scaled to its motors. --set changes values before "
+        "it is written; the file is written only if it loads (it must hover).",
+    )
+    asub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    q = asub.add_parser("init", formatter_class=_Fmt, help="write a starting airframe file")
+    q.add_argument("file", metavar="FILE", help="the new file (NAME.toml; must not exist)")
+    q.add_argument(
+        "--from", dest="source", default="crazyflie", help="preset, config file or drone-models:NAME"
+    )
+    q.add_argument("--base", default=None, help="the preset a drone-models set flies on (default crazyflie)")
+    q.add_argument(
+        "--set",
+        dest="overrides",
+        metavar="KEY=VALUE",
+        action="extend",
+        nargs="+",
+        default=[],
+        help="values of the new airframe, e.g. plant.m=0.25 actuator.tau_up=0.05",
+    )
+    q.set_defaults(func=C.cmd_airframe_init)
+
+    p = sub.add_parser(
         "compare",
         parents=[common],
         formatter_class=_Fmt,
