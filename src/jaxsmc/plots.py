@@ -202,6 +202,29 @@ def evaluation_figures(
     return paths
 
 
+def compare_rmse_figure(cols_of: dict, outdir: str | Path) -> Path:
+    """ECDFs of the position RMSE and of the U2 + U3 chattering of several controllers on the same
+    scenarios (``cols_of``: label -> per-scenario columns), failures in the legend."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, cols in cols_of.items():
+        ok = ~np.asarray(cols["diverged"], bool)
+        rmse = np.sqrt(sum(np.asarray(cols[f"rmse.{c}"], float) ** 2 for c in "xyz"))[ok]
+        chat = (np.asarray(cols["tv_rate.U2"], float) + np.asarray(cols["tv_rate.U3"], float))[ok]
+        name = f"{label} ({(~ok).sum()}/{ok.size} failed)"
+        for ax, v in zip(axes, (rmse, chat)):
+            v = np.sort(v[np.isfinite(v)])
+            if v.size:
+                ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=name)
+    for ax, title in zip(axes, ("position RMSE (m)", "chattering U2 + U3 (N m/s)")):
+        ax.set_xlabel(title)
+        ax.set_ylabel("ECDF")
+        ax.set_xscale("log")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, Path(outdir) / "fig_compare_rmse.png")
+
+
 def replay_figure(replays: dict, outdir: str | Path, name: str = "fig_worst_replays.png") -> Path:
     """Position errors and inputs of re-simulated scenarios (label -> run dict as in :func:`figures`)."""
     fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True)

@@ -106,10 +106,38 @@ def cmd_show_config(args):
 
 
 def cmd_compare(args):
+    from ..workflows import compare_set as CS
+
+    if args.controllers and (args.gains or args.surface):
+        raise ConfigError("--controllers takes each one's gains (NAME:GAINS); drop --gains and --surface")
     out = out_dir(args.out)
     raw = _raw(args)
     t0 = time.perf_counter()
-    res = W.run_compare(raw, out)
+    raws = None
+    if args.controllers:
+        raws = CS.resolve(args.preset, args.config, args.overrides, CS.parse_controllers(args.controllers))
+    if args.scenarios < 0:
+        raise ConfigError(f"--scenarios must be positive, got {args.scenarios}")
+    if args.scenarios:
+        if raws is None:  # the three surfaces
+            raws = CS.resolve(
+                args.preset, args.config, args.overrides, CS.parse_controllers("itsmc,lsmc,tsmc")
+            )
+        res = CS.run_compare_set(
+            raws,
+            out,
+            scenarios=args.scenarios,
+            family=args.family,
+            split=args.split,
+            seed=args.seed,
+            devices=getattr(args, "devices", None),
+            figures=not args.no_figures,
+            progress=_progress_printer("chunks"),
+        )
+        print(res["table"])
+        _say(res["paths"], t0)
+        return
+    res = W.run_compare(raw, out, raws=raws)
     for name, m in res["metrics"].items():
         conv = [m["errors"][c]["conv_time"] for c in "xyz"]
         conv_s = "not converged" if None in conv else f"{max(conv):.3f} s"

@@ -204,10 +204,28 @@ def build_parser() -> argparse.ArgumentParser:
         "compare",
         parents=[common],
         formatter_class=_Fmt,
-        help="the paper's comparison of ASTITSMC, ASTLSMC and ASTTSMC",
+        help="the paper's comparison of ASTITSMC, ASTLSMC and ASTTSMC, or any controllers on "
+        "the same scenarios",
         description="Run the three surfaces on one config; writes figures (a)-(g), "
-        "table.md, table.csv, metrics.json and config.toml into DIR.",
+        "table.md, table.csv, metrics.json and config.toml into DIR. With --controllers "
+        "NAME[:GAINS],... (surfaces itsmc, lsmc, tsmc or a controller kind such as pid, each with "
+        "an optional gains file) and --scenarios N, every controller is evaluated on the same N "
+        "scenarios of --family into DIR/<controller>/ and DIR/table.md holds the joint table "
+        "(failures, tracking, chattering, effort, saturation, worst scenario).",
     )
+    p.add_argument(
+        "--controllers",
+        default=None,
+        metavar="NAME[:GAINS],...",
+        help="controllers to compare (default: the three surfaces), e.g. itsmc,pid:gains.toml",
+    )
+    p.add_argument(
+        "--scenarios", type=int, default=0, metavar="N", help="compare on N scenarios (0: one run)"
+    )
+    p.add_argument("--family", default="rest", help="scenario spec of --scenarios (packaged name or TOML)")
+    p.add_argument("--split", default="test", help="split of --scenarios: train, val or test")
+    p.add_argument("--seed", type=int, default=0, help="seed of --scenarios")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=C.cmd_compare)
 

@@ -237,11 +237,15 @@ def _drop_unselected_gains(given: dict, fields: dict) -> dict:
         return given
     dropped = sorted(k for k in given if k not in fields and k in owners)
     if dropped:
-        note = f"note: gains {', '.join(dropped)} dropped: {owners[dropped[0]]!r} is not selected"
-        if note not in _SAID:
-            _SAID.add(note)
-            print(note, file=sys.stderr)
+        _say_once(f"note: gains {', '.join(dropped)} dropped: {owners[dropped[0]]!r} is not selected")
     return {k: v for k, v in given.items() if k not in dropped}
+
+
+def _say_once(note: str) -> None:
+    """``note`` on stderr, once per process."""
+    if note not in _SAID:
+        _SAID.add(note)
+        print(note, file=sys.stderr)
 
 
 def substeps(sim: dict) -> int:
@@ -442,7 +446,13 @@ def load(
     raw = resolve_source(preset, file)[0]
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     stages = lambda key: key.startswith("controller.") or key.endswith(".kind")  # noqa: E731
+    own_kind = _kind(raw, "controller")
     raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
+    if gains_file is None and _kind(raw, "controller") != own_kind:
+        raw = _packaged_controller(raw, preset if file is None else None, own_kind)
+        raw = apply_overrides(
+            raw, {k: v for k, v in items if k.startswith("controller.") and k != "controller.kind"}
+        )
     if gains_file is not None:
         raw = apply_gains_file(raw, gains_file)
     if surface is not None:
@@ -450,6 +460,36 @@ def load(
     raw = validate(apply_overrides(raw, [(k, v) for k, v in items if not stages(k)]))
     if gains_file is not None:
         check_gains_meta(raw, gains_file, strict)
+    return raw
+
+
+def packaged_controller_file(preset: str | None, kind: str):
+    """The packaged controller of kind ``kind`` for the packaged preset ``preset``
+    (``presets/controllers/<preset>-<kind>.toml``: its ``[controller]`` and ``[gains]``), or None."""
+    if preset is None or preset.endswith(".toml") or "/" in preset:
+        return None
+    f = resources.files("jaxsmc").joinpath("presets", "controllers", f"{preset}-{kind}.toml")
+    return f if f.is_file() else None
+
+
+def _packaged_controller(raw: dict, preset: str | None, own_kind: str) -> dict:
+    """``raw``, whose controller kind an override changed from ``own_kind``, with the airframe's
+    packaged controller of that kind (its settings and tuned gains) when there is one, said once
+    on the console; without one, a note that the kind's default gains are the paper airframe's."""
+    kind = _kind(raw, "controller")
+    f = packaged_controller_file(preset, kind)
+    if f is None:
+        if preset != "paper":
+            _say_once(
+                f"note: controller.kind = {kind!r}: its default gains (the paper airframe's); this "
+                "airframe has no packaged ones: tune them or give --gains"
+            )
+        return raw
+    data = tomllib.loads(f.read_text())
+    raw = copy.deepcopy(raw)
+    raw["controller"] = dict(data["controller"])
+    raw["gains"] = dict(data["gains"])
+    _say_once(f"note: controller.kind = {kind!r} on {preset!r}: its packaged settings and gains ({f.name})")
     return raw
 
 

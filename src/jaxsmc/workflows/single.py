@@ -64,11 +64,11 @@ def rotor_figure(res: dict, raw: dict, out: Path) -> list[Path]:
     return [plots.rotor_figure(res, act["w_min"], act["w_max"], out / "fig_h_rotors.png")]
 
 
-def run_compare(raw: dict, out: str | Path) -> dict:
-    """Run the three surfaces on ``raw``; writes ``table.csv``, ``table.md``, ``metrics.json`` (per
-    controller), ``config.toml`` and the figures into ``out``. Returns ``metrics`` (label ->
-    metrics) and ``paths``."""
-    results = experiment.compare(raw)
+def run_compare(raw: dict, out: str | Path, raws: dict | None = None) -> dict:
+    """Run the three surfaces on ``raw`` (or each config of ``raws``, label -> validated config);
+    writes ``table.csv``, ``table.md``, ``metrics.json`` (per controller), ``config.toml`` and the
+    figures into ``out``. Returns ``metrics`` (label -> metrics) and ``paths``."""
+    results = experiment.compare(raw) if raws is None else {k: experiment.run(r) for k, r in raws.items()}
     out = Path(out)
     paths = experiment.write_tables(results, out, raw["sim"]["T"])
     paths.append(write_json(out / "metrics.json", {k: v["metrics"] for k, v in results.items()}))
