@@ -65,6 +65,14 @@ def test_init_writes_a_commented_file_that_extends_its_base_and_flies(tmp_path, 
     raw = jaxsmc.load(str(f), overrides=["sim.T=2"])
     assert raw["plant"]["m"] == 0.25 and raw["sim"]["dt"] == base["sim"]["dt"]  # the rest from the base
     assert not bool(jaxsmc.simulate(jaxsmc.build(raw), store=False).metrics.diverged)
+    # its PID beside it: the base's settings, gains scaled (kp, kv by r, ki by r^2)
+    pid = jaxsmc.load(str(f), overrides=["controller.kind=pid"])
+    cf = jaxsmc.load("crazyflie", overrides=["controller.kind=pid"])
+    r = 0.072 / 0.05
+    assert pid["controller"]["limits"] is True and (tmp_path / "my250-pid.toml").exists()
+    np.testing.assert_allclose(pid["gains"]["kv"], np.asarray(cf["gains"]["kv"]) * r, rtol=1e-3)
+    np.testing.assert_allclose(pid["gains"]["ki"], np.asarray(cf["gains"]["ki"]) * r**2, rtol=1e-3)
+    np.testing.assert_allclose(pid["gains"]["kd"], cf["gains"]["kd"], rtol=1e-3)
 
 
 def test_init_from_drone_models_and_a_file_base(tmp_path, monkeypatch):

@@ -43,7 +43,7 @@ def test_pid_on_an_airframe_takes_its_packaged_settings_and_gains(capsys, monkey
     assert raw["controller"]["limits"] is True and raw["controller"]["tilt_yaw"] == "measured"
     for k, v in data["gains"].items():
         np.testing.assert_allclose(raw["gains"][k], v)
-    assert "packaged settings and gains (crazyflie-pid.toml)" in capsys.readouterr().err
+    assert "its own settings and gains (crazyflie-pid.toml)" in capsys.readouterr().err
     # a --set after the kind still applies; a gains file replaces the packaged gains
     assert (
         jaxsmc.load("crazyflie", overrides=["controller.kind=pid", "controller.limits=false"])["controller"][
@@ -60,7 +60,7 @@ def test_pid_on_a_file_airframe_says_it_has_no_packaged_gains(tmp_path, capsys, 
     f = tmp_path / "mine.toml"
     f.write_text('extends = "crazyflie"\n[plant]\nm = 0.031\n')
     jaxsmc.load(str(f), overrides=["controller.kind=pid"])
-    assert "no packaged ones: tune them or give --gains" in capsys.readouterr().err
+    assert "no pid file of its own (NAME-pid.toml beside it)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import datetime
 import os
+import tomllib
 from pathlib import Path
 
 from .._schema import ConfigError
 from ..io import atomic_write
-from ..sim.config import load
+from ..sim.config import load, packaged_controller_file
 from . import drone_models as DM
-from .start import start_gains
+from .start import start_gains, start_pid_gains
 
 UNITS = {
     "g": "m/s^2, gravity",
@@ -39,6 +40,8 @@ ACTUATOR_KEYS = ("kf", "km", "arm", "w_min", "w_max", "tau_up", "tau_down")
 
 
 def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
     if isinstance(v, list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     if isinstance(v, float):
@@ -108,11 +111,42 @@ def write_airframe(path: str | Path, source: str, *, base: str | None = None, ov
     # a file base is named relative to the new file, as `extends` reads it
     ext = os.path.relpath(Path(base).resolve(), path.resolve().parent) if base.endswith(".toml") else base
     text = airframe_file(path.stem, ext, raw, gains, note)
+    pid = _pid_file(path, ext, base_raw, raw)
     trial = path.with_name(f".{path.stem}.trial.toml")  # beside it, so that `extends` resolves alike
+    trial_pid = trial.with_name(f"{trial.stem}-pid.toml")
     try:
         trial.write_text(text)
-        loaded = load(str(trial))  # the file must load as written
+        loaded = load(str(trial))  # the files must load as written
+        if pid is not None:
+            trial_pid.write_text(pid)
+            load(str(trial), overrides=["controller.kind=pid"])
     finally:
         trial.unlink(missing_ok=True)
+        trial_pid.unlink(missing_ok=True)
     atomic_write(path, text)
-    return {"path": path, "raw": loaded, "info": info}
+    paths = [path]
+    if pid is not None:
+        paths.append(atomic_write(path.with_name(f"{path.stem}-pid.toml"), pid))
+    return {"path": path, "paths": paths, "raw": loaded, "info": info}
+
+
+def _pid_file(path: Path, base: str, base_raw: dict, raw: dict) -> str | None:
+    """The text of ``<stem>-pid.toml``: the base's own PID (its settings and gains, scaled to
+    these motors), which ``--set controller.kind=pid`` on the new file takes; None without one."""
+    src = packaged_controller_file(base if not base.endswith(".toml") else str(path.parent / base), "pid")
+    if src is None or raw["actuator"].get("kind") != "rotors":
+        return None
+    if path.with_name(f"{path.stem}-pid.toml").exists():
+        raise ConfigError(f"airframe init: {path.stem}-pid.toml exists beside {path}; remove it or rename")
+    data = tomllib.loads(src.read_text())
+    gains = start_pid_gains(data["gains"], base_raw["actuator"]["tau_up"], raw["actuator"]["tau_up"])
+    lines = [
+        f"# The cascaded PID of {path.name}: {base!r}'s ({src.name}) with its gains scaled to these",
+        "# motors (jaxsmc.airframe.start); --set controller.kind=pid on the airframe takes it.",
+        "[controller]",
+        *(f"{k} = {_value(v)}" for k, v in data["controller"].items()),
+        "",
+        "[gains]",
+        *(f"{k} = {_value(v)}" for k, v in gains.items()),
+    ]
+    return "\n".join(lines) + "\n"

@@ -43,3 +43,15 @@ def start_gains(gains: dict, tau_base: float, tau: float) -> dict:
         raise ValueError(f"time constants must be positive, got {tau_base} and {tau}")
     r = tau_base / tau
     return scale_gains(gains, r, r)
+
+
+PID_RATES = {"kp": 1, "kv": 1, "ki": 2}
+"""The PID's gains and the power of the frequency they scale with (:mod:`jaxsmc.control.pid`:
+``kp``, ``kv`` 1/s, ``ki`` 1/s^2; ``kd``, the filter ``wd`` and the clamp ``i_max`` kept)."""
+
+
+def start_pid_gains(gains: dict, tau_base: float, tau: float) -> dict:
+    """A PID's gains (model-based: it commands accelerations) moved from motors of ``tau_base``
+    to motors of ``tau`` (s): frequencies scaled by :math:`\tau_{base}/\tau` (:data:`PID_RATES`)."""
+    r = tau_base / tau
+    return {k: [float(f"{v * r ** PID_RATES.get(k, 0):.4g}") for v in vals] for k, vals in gains.items()}

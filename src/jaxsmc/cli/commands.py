@@ -81,7 +81,9 @@ def cmd_airframe_init(args):
             f"thrust curve: kf w^2 fits drone-models' within {100 * res['info']['kf_fit_error']:.2f} % over "
             f"{res['info']['rpm'][0]:.0f}-{res['info']['rpm'][1]:.0f} rpm"
         )
-    print(f"wrote {args.file}; next: jaxsmc simulate --preset {args.file} --out out/{Path(args.file).stem}")
+    for f in res["paths"]:
+        print(f"wrote {f}")
+    print(f"next: jaxsmc simulate --preset {args.file} --out out/{Path(args.file).stem}")
 
 
 def cmd_show_config(args):

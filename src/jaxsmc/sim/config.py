@@ -464,10 +464,14 @@ def load(
 
 
 def packaged_controller_file(preset: str | None, kind: str):
-    """The packaged controller of kind ``kind`` for the packaged preset ``preset``
-    (``presets/controllers/<preset>-<kind>.toml``: its ``[controller]`` and ``[gains]``), or None."""
-    if preset is None or preset.endswith(".toml") or "/" in preset:
+    """The airframe's own controller of kind ``kind`` (a ``[controller]`` and a ``[gains]``
+    table): for a packaged preset ``presets/controllers/<preset>-<kind>.toml``, for a config file
+    ``<stem>-<kind>.toml`` beside it (``jaxsmc airframe init`` writes one); None if there is none."""
+    if preset is None:
         return None
+    if preset.endswith(".toml") or "/" in preset:
+        f = Path(preset).with_name(f"{Path(preset).stem}-{kind}.toml")
+        return f if f.is_file() else None
     f = resources.files("jaxsmc").joinpath("presets", "controllers", f"{preset}-{kind}.toml")
     return f if f.is_file() else None
 
@@ -481,15 +485,15 @@ def _packaged_controller(raw: dict, preset: str | None, own_kind: str) -> dict:
     if f is None:
         if preset != "paper":
             _say_once(
-                f"note: controller.kind = {kind!r}: its default gains (the paper airframe's); this "
-                "airframe has no packaged ones: tune them or give --gains"
+                f"note: controller.kind = {kind!r}: its default gains (the paper airframe's); this airframe "
+                f"has no {kind} file of its own (NAME-{kind}.toml beside it): tune them or give --gains"
             )
         return raw
     data = tomllib.loads(f.read_text())
     raw = copy.deepcopy(raw)
     raw["controller"] = dict(data["controller"])
     raw["gains"] = dict(data["gains"])
-    _say_once(f"note: controller.kind = {kind!r} on {preset!r}: its packaged settings and gains ({f.name})")
+    _say_once(f"note: controller.kind = {kind!r} on {preset!r}: its own settings and gains ({f.name})")
     return raw
 
 
