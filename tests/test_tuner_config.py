@@ -105,3 +105,21 @@ def test_quick_shrinks_the_run_and_set_applies_after_it():
     assert tc["scenarios"]["batch"] == 8 and tc["scenarios"]["test"] == 8
     assert tc["baseline"]["method"] == "none" and tc["eval"]["long_T"] == 0.0
     assert tc["scenarios"]["family"] == "tuning/scenarios/crazyflie-airframe.toml"  # the rest is kept
+
+
+def test_a_run_that_keeps_its_start_writes_the_start_gains_exactly():
+    import jax
+    import numpy as np
+    from tiny_tuning import tiny
+
+    import jaxsmc
+    from jaxsmc.tuner.report import gains_toml
+    from jaxsmc.tuner.run import Run
+
+    run = Run(tiny(), jax.devices()[:1], log=lambda s: None)
+    start = jaxsmc.load("paper")["gains"]
+    exact = tomllib.loads(gains_toml(run, None, "start"))["gains"]
+    trip = tomllib.loads(gains_toml(run, run.u0, "start"))["gains"]
+    for k in run.params:
+        np.testing.assert_array_equal(np.float32(exact[k.name]), np.float32(start[k.name]), err_msg=k.name)
+        np.testing.assert_allclose(trip[k.name], start[k.name], rtol=1e-5)  # the parametrisation's ulps

@@ -90,11 +90,14 @@ def _shortest(v) -> float:
     return float(str(np.asarray(v)[()]))
 
 
-def gains_toml(run: Run, u: dict, note: str) -> str:
-    """A gains file (``--gains``) holding every gain of the tuned config, each value written at
-    the precision it was computed in (the shortest decimal that reads back to the same float32 or
-    float64: ``0.9``, not ``0.8999999761581421``)."""
-    cfg = R.apply(run.cfg(run.tc["eval"]["T"]), run.params, u)
+def gains_toml(run: Run, u: dict | None, note: str) -> str:
+    """A gains file (``--gains``) holding every gain of the tuned config (``u`` None: the starting
+    gains themselves, not their round trip through the tuning's parametrisation, which moves
+    them by an ulp), each value written at the precision it was computed in (the shortest decimal
+    that reads back to the same float32 or float64: ``0.9``, not ``0.8999999761581421``)."""
+    cfg = run.cfg(run.tc["eval"]["T"])
+    if u is not None:
+        cfg = R.apply(cfg, run.params, u)
     gains = {k: [_shortest(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
     out = {"gains": gains}
     if "wn" in [p.name for p in run.params]:

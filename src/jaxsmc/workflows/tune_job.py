@@ -102,7 +102,12 @@ def run_tune(
     if not is_writer():
         return {"heldout": table, "markdown": md, "step": res["step"], "paths": []}
     paths = [
-        atomic_write(out / "gains.toml", gains_toml(run, res["u"], f"best on validation, step {res['step']}"))
+        atomic_write(
+            out / "gains.toml",
+            gains_toml(
+                run, None if res["step"] == 0 else res["u"], f"best on validation, step {res['step']}"
+            ),
+        )
     ]
     if es is not None:
         paths.append(atomic_write(out / "gains_baseline.toml", gains_toml(run, es["u"], es["label"])))
