@@ -65,13 +65,14 @@ def _limit(ax, runs, key, i, ref_values):
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def _series(axes, runs, key, idx, labels, title, ref=None):
+def _series(axes, runs, key, idx, labels, title, ref=None, alpha=1.0):
     for j, ax in enumerate(axes):
         if ref is not None:
             ax.plot(ref["t"], ref["r"][:, j], "k--", lw=1, label="reference")
-        for name, run in runs.items():
+        for k, (name, run) in enumerate(runs.items()):
             v = _valid(run)
-            ax.plot(run["t"][v], run[key][v][:, idx[j]], lw=0.9, label=name)
+            # later runs thinner, so that an earlier one's band shows through
+            ax.plot(run["t"][v], run[key][v][:, idx[j]], lw=0.9 / (1 + 0.35 * k), alpha=alpha, label=name)
         _limit(ax, runs, key, idx[j], ref["r"][:, j] if ref is not None else None)
         for run in runs.values():
             _mark(ax, run)
@@ -136,9 +137,28 @@ def figures(runs: dict, ref: dict, outdir: str | Path) -> list[Path]:
         paths.append(_save(fig, outdir / f"fig_{tag}.png"))
 
     fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
-    _series(axes, runs, "U", [0, 1, 2, 3], IN_LABELS, "(g) control inputs")
+    _series(axes, runs, "U", [0, 1, 2, 3], IN_LABELS, "(g) control inputs", alpha=0.75)
+    for j, ax in enumerate(axes):  # the axis fits the flight, not the start-up spike
+        _robust_limit(ax, runs, "U", j)
     paths.append(_save(fig, outdir / "fig_g_inputs.png"))
     return paths
+
+
+def _robust_limit(ax, runs, key, i, skip: float = 0.5, q: float = 0.5):
+    """y-limits from the ``q``..``100 - q`` percentiles of the valid samples after ``skip``
+    seconds of every run (a start-up spike then leaves the axis to the flight), padded."""
+    kept = []
+    for run in runs.values():
+        t, v = np.asarray(run["t"]), _valid(run)
+        sel = v & (t >= min(skip, 0.1 * float(t[-1])))
+        if sel.any():
+            kept.append(np.asarray(run[key])[sel][:, i])
+    if not kept:
+        return
+    allv = np.concatenate(kept)
+    lo, hi = np.percentile(allv, q), np.percentile(allv, 100 - q)
+    pad = 0.25 * (hi - lo) + 1e-12 * max(1.0, abs(hi))
+    ax.set_ylim(lo - pad, hi + pad)
 
 
 def rotor_figure(run: dict, w_min: float, w_max: float, path: str | Path) -> Path:
@@ -190,8 +210,14 @@ def evaluation_figures(
             ax.legend(fontsize=7)
         ax.set_title(name, fontsize=9)
         ax.set_ylabel("ECDF")
+        if v.size and v[0] > 0 and v[-1] > 100 * v[0]:  # a long tail: log scale
+            ax.set_xscale("log")
+        else:
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(4))  # ticks that do not overlap
+        ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle(f"{summary['n']} scenarios, failure rate {summary['failure_rate']:.1%}")
+    fig.tight_layout()
     paths = [_save(fig, outdir / "fig_ecdf.png")]
 
     fig, ax = plt.subplots(figsize=(4, 3))
@@ -245,8 +271,24 @@ def replay_figure(replays: dict, outdir: str | Path, name: str = "fig_worst_repl
     return _save(fig, Path(outdir) / name)
 
 
-def tuning_figures(history: list[dict], gains_hist: dict, paper: dict, outdir: str | Path) -> list[Path]:
-    """Loss curves (training terms and validation) and the tuned gains relative to their start."""
+def _marks(ax, selected, switches):
+    for s in switches:
+        ax.axvline(s, color="tab:gray", ls=":", lw=0.9)
+    if selected is not None:
+        ax.axvline(selected, color="tab:red", ls="--", lw=1.0)
+
+
+def tuning_figures(
+    history: list[dict],
+    gains_hist: dict,
+    paper: dict,
+    outdir: str | Path,
+    selected: int | None = None,
+    switches: tuple = (),
+) -> list[Path]:
+    """Loss curves (training terms and validation) and the tuned gains relative to their start
+    (on a log scale where they move by more than 3x), with the ``selected`` step (red dashes) and
+    the steps where the training horizon changes (``switches``, grey dots) marked."""
     outdir = Path(outdir)
     steps = np.array([h["step"] for h in history])
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -258,9 +300,11 @@ def tuning_figures(history: list[dict], gains_hist: dict, paper: dict, outdir: s
         ax.plot(v[:, 0], v[:, 1], "ko-", label="val total (exact)")
         ax.plot(v[:, 0], v[:, 2], "ks--", label="val tracking (exact)")
     ax.axhline(1.0, color="gray", lw=0.8)
-    ax.set_xlabel("step"), ax.set_ylabel("cost (paper = 1)")
+    _marks(ax, selected, switches)
+    ax.set_xlabel("step"), ax.set_ylabel("cost (start = 1)")
     ax.legend(fontsize=7), ax.grid(alpha=0.3)
-    ax.set_title("tuning loss")
+    sel = "" if selected is None else f"; selected: step {selected} (red)"
+    ax.set_title(f"tuning loss{sel}" + ("; horizon switches dotted" if switches else ""))
     paths = [_save(fig, outdir / "fig_loss.png")]
     fig, axes = plt.subplots(
         len(gains_hist), 1, figsize=(7, 1.8 * len(gains_hist)), sharex=True, squeeze=False
@@ -269,10 +313,17 @@ def tuning_figures(history: list[dict], gains_hist: dict, paper: dict, outdir: s
     for ax, (k, v) in zip(axes[:, 0], gains_hist.items()):
         v = np.asarray(v).reshape(len(steps), -1)
         p0 = np.asarray(paper[k]).reshape(-1)
+        ratio = v / p0
         for j in range(v.shape[1]):
-            ax.plot(steps, v[:, j] / p0[j], lw=0.9, label=names[j] if v.shape[1] == 6 else k)
+            ax.plot(steps, ratio[:, j], lw=0.9, label=names[j] if v.shape[1] == 6 else k)
+        pos = ratio[np.isfinite(ratio) & (ratio > 0)]
+        if pos.size and pos.max() / pos.min() > 3:  # gains that move by factors: log scale, plain labels
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        _marks(ax, selected, switches)
         ax.set_ylabel(f"{k} / start")
-        ax.grid(alpha=0.3)
+        ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=7, ncol=6)
     axes[-1, 0].set_xlabel("step")
     paths.append(_save(fig, outdir / "fig_gains.png"))

@@ -17,7 +17,7 @@ def cost_vs_budget(history: list[dict], cost: str, out: str | Path, name: str = 
         rows = [r for r in history if r["method"] == method]
         for ax, key in zip(axes, ("rollouts", "seconds")):
             ax.plot([r[key] for r in rows], [r["worst"] for r in rows], marker=".", label=method)
-    for ax, lab in zip(axes, ("scenario-rollouts", "seconds (shared 2-core host)")):
+    for ax, lab in zip(axes, ("scenario-rollouts", "seconds of search (compilation excluded)")):
         ax.set_xlabel(lab)
         ax.set_ylabel(f"worst {cost} found")
         ax.set_xscale("log")

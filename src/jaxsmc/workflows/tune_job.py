@@ -162,8 +162,14 @@ def _figures(run: Run, res: dict, out: Path, start: str) -> list[Path]:
     from .. import plots  # matplotlib loads when a figure is drawn, not with jaxsmc
 
     z = np.load(out / "gains_history.npz")
+    switches = tuple(int(step) for step, _ in run.tc["optim"]["horizons"][1:])
     paths = plots.tuning_figures(
-        res["history"], {k: z[k] for k in z.files}, gain_values(run.u0, run.params), out
+        res["history"],
+        {k: z[k] for k in z.files},
+        gain_values(run.u0, run.params),
+        out,
+        selected=res["step"],
+        switches=switches,
     )
     raw = base_raw(run.tc, run.tc["eval"]["T"])
     before = experiment.run(raw)
