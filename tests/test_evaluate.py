@@ -222,3 +222,15 @@ def test_bad_range_file(tmp_path):
     f.write_text("[paper]\namplitude = [3.0, 1.0]\n")
     p = _cli("evaluate", "--scenarios", "4", "--family", str(f), "--out", str(tmp_path / "x"))
     assert p.returncode == 2 and "paper.amplitude: min 3 > max 1" in p.stderr
+
+
+def test_the_worst_scenarios_are_the_earliest_failures_then_the_largest_errors():
+    from jaxsmc.workflows.batch_eval import worst_scenarios
+
+    cols = {
+        "index": np.array([10, 11, 12, 13]),
+        "diverged": np.array([False, True, False, True]),
+        "t_div": np.array([np.inf, 7.0, np.inf, 3.0]),
+        "rmse.position": np.array([0.5, 9.0, 2.0, 9.0]),
+    }
+    assert worst_scenarios(cols, 3) == [(13, "fails at 3.00 s"), (11, "fails at 7.00 s"), (12, "RMSE 2 m")]

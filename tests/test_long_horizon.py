@@ -61,6 +61,8 @@ def test_evaluate_takes_the_check_and_refuses_a_short_one_before_work(tmp_path, 
     assert not (out / "summary.json").exists()
     args = ["evaluate", "--preset", "crazyflie", "--set", "sim.T=1", "--scenarios", "2", "--family", "rest"]
     assert main([*args, "--replays", "0", "--long", "20", "--long-starts", "1", "--out", str(out)]) == 0
-    assert "long horizon 20 s, 1 rest starts: 0 failed" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "long horizon 20 s, 1 rest starts: 0 failed" in printed
+    assert "worst: #" in printed and f"replay one: jaxsmc replay {out} --scenario " in printed
     r = json.loads((out / "long_horizon.json").read_text())
     assert r["T"] == 20.0 and r["starts"] == 1

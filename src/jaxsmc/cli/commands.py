@@ -199,8 +199,10 @@ def cmd_evaluate(args):
     rmse = summ["metrics"]["rmse.position"]
     print(
         f"{summ['n']} scenarios: failure rate {summ['failure_rate']:.2%} ({summ['n_diverged']} "
-        f"diverged); position RMSE p50 {rmse['p50']}, p95 {rmse['p95']}"
+        f"diverged); position RMSE p50 {rmse['p50']:.4g}, p95 {rmse['p95']:.4g}"
     )
+    print("worst: " + "; ".join(f"#{i} ({why})" for i, why in res["worst"]))
+    print(f"replay one: jaxsmc replay {out} --scenario {res['worst'][0][0]}")
     _say(res["paths"], t0)
 
 

@@ -67,10 +67,10 @@ def run_evaluate(
     ``progress`` each :class:`jaxsmc.batch.evaluate.Progress`. ``long_T`` > 0 adds the
     long-horizon check (:mod:`jaxsmc.batch.long_horizon`, ``long_starts`` rest starts over
     ``long_T`` s, ``long_horizon.json``). Returns ``summary``, ``resumed`` (chunks found),
-    ``long_horizon`` (the check, or None) and ``paths``; an interrupt raises
-    :class:`EvaluationInterrupted`. In a run of several processes (:mod:`jaxsmc.distributed`)
-    every process computes its share of every chunk and gets the same summary; process 0 alone
-    reads and writes ``out``."""
+    ``long_horizon`` (the check, or None), ``worst`` (:func:`worst_scenarios`, three) and
+    ``paths``; an interrupt raises :class:`EvaluationInterrupted`. In a run of several processes
+    (:mod:`jaxsmc.distributed`) every process computes its share of every chunk and gets the same
+    summary; process 0 alone reads and writes ``out``."""
     spec = S.load_spec(family)
     S.check_airframe(spec, raw)
     if scenarios < 1:
@@ -126,13 +126,14 @@ def run_evaluate(
         raise EvaluationInterrupted(chunk_dir, len(list(chunk_dir.glob("chunk_*.npz")))) from None
     cols = {**S.table(scen), **SM.columns(met)}
     summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
+    worst = worst_scenarios(cols, 3)
     long = None
     if long_cfg is not None:
         log(f"long-horizon check: {long_starts} rest starts over {long_T:g} s ...")
         long = LH.check(long_cfg, long_starts, seed=seed)
         log(LH.line(long))
     if not is_writer():
-        return {"summary": summ, "resumed": len(done), "long_horizon": long, "paths": []}
+        return {"summary": summ, "resumed": len(done), "long_horizon": long, "worst": worst, "paths": []}
     paths = [
         write_npz(out / "results.npz", **cols),
         atomic_write(out / "results.csv", SM.to_csv(cols)),
@@ -148,7 +149,7 @@ def run_evaluate(
         paths.append(_worst_replays(raw, spec, key, cols, out, replays))
     if long is not None:
         paths.append(write_json(out / "long_horizon.json", long))
-    return {"summary": summ, "resumed": len(done), "long_horizon": long, "paths": paths}
+    return {"summary": summ, "resumed": len(done), "long_horizon": long, "worst": worst, "paths": paths}
 
 
 def _long_config(cfg, T: float, starts: int):
@@ -180,6 +181,17 @@ def _resume(out: Path, manifest: dict, chunk_dir: Path, log) -> dict:
     if done:
         log(f"resuming: {len(done)} chunk(s) already in {chunk_dir}")
     return done
+
+
+def worst_scenarios(cols: dict, k: int) -> list[tuple[int, str]]:
+    """The ``k`` worst scenarios as ``(index, why)``: the failures, earliest first, then the
+    largest position RMSE."""
+    div = np.asarray(cols["diverged"], bool)
+    t = np.where(div, np.asarray(cols["t_div"], float), np.inf)
+    order = np.lexsort((-np.asarray(cols["rmse.position"], float), t))[:k]
+    rmse = np.asarray(cols["rmse.position"], float)
+    why = [f"fails at {t[i]:.2f} s" if div[i] else f"RMSE {rmse[i]:.3g} m" for i in order]
+    return [(int(cols["index"][i]), w) for i, w in zip(order, why)]
 
 
 def _worst_replays(raw, spec, key, cols, out, k):
