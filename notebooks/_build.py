@@ -51,7 +51,7 @@ for name, r in results.items():
         ),
         (
             "code",
-            """out = "out_01"
+            """out = "out/01"   # this notebook's figures (out/ is ignored by git)
 first = next(iter(results.values()))
 paths = plots.figures(results, {"t": first["t"], "r": first["r"]}, out)
 for p in paths:
@@ -107,7 +107,7 @@ display(Markdown(SM.to_markdown(summ).split("## Diverged")[0][:3000]))""",
         (
             "code",
             """cols = {**S.table(scen), **SM.columns(met)}
-for p in plots.evaluation_figures(cols, summ, "out_02"):
+for p in plots.evaluation_figures(cols, summ, "out/02"):
     display(Image(filename=str(p), width=700))""",
         ),
         (
@@ -115,7 +115,7 @@ for p in plots.evaluation_figures(cols, summ, "out_02"):
             """# replay the worst scenario by its index: same parameters, full trajectory
 worst = int(np.argmax(cols["rmse.position"]))
 run = experiment.run(raw, S.sample(S.split_key(0, "test"), spec, 1, start=worst))
-display(Image(filename=str(plots.replay_figure({f"#{worst}": run}, "out_02")), width=600))""",
+display(Image(filename=str(plots.replay_figure({f"#{worst}": run}, "out/02")), width=600))""",
         ),
         ("md", "## How the result changes with the disturbance size"),
         (
@@ -245,7 +245,13 @@ S = ė + α e + β sig(e)^λ,  a_eq correction = −(α + β λ max(|e|, e_floor
         ("code", SETUP),
         (
             "code",
-            """%%writefile fast_tsmc.py
+            """import os, shutil
+shutil.rmtree("out/04", ignore_errors=True)  # this notebook's outputs, fresh on every run
+os.makedirs("out/04")""",
+        ),
+        (
+            "code",
+            """%%writefile out/04/fast_tsmc.py
 from jaxsmc import registry
 from jaxsmc._schema import pos
 from jaxsmc.control.gains import GainSpec
@@ -270,7 +276,7 @@ registry.register_surface(FastTSMC(), replace=True)""",
         (
             "code",
             """from jaxsmc import registry, plots
-registry.load_plugin_file("fast_tsmc.py")
+registry.load_plugin_file("out/04/fast_tsmc.py")
 T = 4.0 if SMALL else 20.0
 runs = {}
 for surface in ("itsmc", "tsmc", "fast_tsmc"):
@@ -299,7 +305,7 @@ print("alpha = 40:", f"diverged at t = {float(m.t_div):.3f} s" if bool(m.diverge
             "code",
             """ref = {"t": runs["itsmc"]["t"], "r": np.stack([np.cos(runs["itsmc"]["t"]), np.sin(runs["itsmc"]["t"]),
         0.5 * runs["itsmc"]["t"], 0 * runs["itsmc"]["t"]], 1)}
-for p in plots.figures(runs, ref, "out_04")[1:2]:
+for p in plots.figures(runs, ref, "out/04")[1:2]:
     display(Image(filename=str(p), width=600))""",
         ),
         (
@@ -311,10 +317,10 @@ of the new gain α together with β and ε (a short run at CI size).""",
             "code",
             """from jaxsmc.cli import main
 n = 64 if SMALL else 1024
-rc = main(["evaluate", "--plugin", "fast_tsmc.py", "--surface", "fast_tsmc", "--scenarios", str(n),
-           "--family", "mixed", "--set", f"sim.T={T}", "--replays", "0", "--out", "eval_04"])
+rc = main(["evaluate", "--plugin", "out/04/fast_tsmc.py", "--surface", "fast_tsmc", "--scenarios", str(n),
+           "--family", "mixed", "--set", f"sim.T={T}", "--replays", "0", "--out", "out/04/eval"])
 assert rc == 0
-print(open("eval_04/summary.md").read()[:1200])""",
+print(open("out/04/eval/summary.md").read()[:1200])""",
         ),
         (
             "code",
@@ -322,7 +328,7 @@ print(open("eval_04/summary.md").read()[:1200])""",
 small = dict(batch=4, val=4, test=8, steps=4, every=2, T_train=0.3, T_eval=1.0, t_c=0.05)
 full = dict(batch=32, val=64, test=256, steps=60, every=10, T_train=2.0, T_eval=20.0, t_c=1.0)
 c = small if SMALL else full
-with open("tune_04.toml", "w") as f:
+with open("out/04/tune.toml", "w") as f:
     f.write(f"""[base]
 preset = "paper"
 surface = "fast_tsmc"
@@ -345,9 +351,9 @@ chatter_from = {c['t_c']}
 [baseline]
 method = "none"
 """)
-rc = main(["tune", "--plugin", "fast_tsmc.py", "--config", "tune_04.toml", "--out", "tune_04"])
+rc = main(["tune", "--plugin", "out/04/fast_tsmc.py", "--config", "out/04/tune.toml", "--out", "out/04/tune"])
 assert rc == 0
-print(tomllib.load(open("tune_04/gains.toml", "rb"))["gains"])''',
+print(tomllib.load(open("out/04/tune/gains.toml", "rb"))["gains"])''',
         ),
     ],
     "05_robustness": [
@@ -361,15 +367,21 @@ is differentiable and batched, so it can search the bounded set by gradient asce
 starts at once. This notebook attacks the paper gains in a set of per-channel sinusoids and ramp
 steps with |d| ≤ D and |ḋ| ≤ D′ (`jaxsmc.robust.sets`), compares the projected gradient attack
 with random search and CMA-ES at the same rollout budget, replays an exported worst case, and
-tunes against the tail of the scenario costs (CVaR).""",
+fine-tunes the nominal gains against attacked scenarios (min-max: by the gradient, and by
+CMA-ES with the exact chattering as a constraint).
+
+Sizes: `JAXSMC_NOTEBOOK_SIZE=ci` is the tests' (seconds), unset the default (a few minutes on 2 cores), `full` the documented runs'.""",
         ),
         ("code", SETUP),
         (
             "code",
-            """from pathlib import Path
+            """import shutil
+from pathlib import Path
 from jaxsmc.robust import sets as Z
 from jaxsmc.workflows import run_attack, run_replay_scenario
 
+FULL = os.environ.get("JAXSMC_NOTEBOOK_SIZE") == "full"   # the sizes of the documented runs
+size = lambda ci, default, full: ci if SMALL else (full if FULL else default)  # noqa: E731
 T = 0.3 if SMALL else 5.0
 # start at rest on the helix: the ITAE then measures what the disturbance does, not the paper's
 # initial transient (its x0 has a 1 rad tilt)
@@ -378,15 +390,16 @@ dset = Z.DisturbanceSet(K=3, J=1, D=(1.0,) * 6, D_rate=(3.0,) * 6, mass=(0.0, 0.
                         drag=(0.0, 0.0), position=(0.0, 0.0), velocity=(0.0, 0.0), angle=(0.0, 0.0),
                         rate=(0.0, 0.0), step_time=(0.1, 0.25) if SMALL else (0.5, 4.5))
 print(dset.dim(), "coordinates per scenario; ramp rise time", round(dset.tau, 3), "s")
-starts, budget = (8, 16) if SMALL else (256, 2048)
-res = run_attack(raw, "out_05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
+starts, budget = size((8, 16), (64, 512), (256, 2048))
+shutil.rmtree("out/05", ignore_errors=True)  # a fresh run: an attack never overwrites one
+res = run_attack(raw, "out/05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
                  popsize=4 if SMALL else 0, log=print)
 display(Markdown(res["table"]))""",
         ),
         (
             "code",
             """for f in ("fig_cost_vs_budget.png", "fig_worst_trajectories.png"):
-    display(Image(filename=f"out_05/attack/{f}", width=640))""",
+    display(Image(filename=f"out/05/attack/{f}", width=640))""",
         ),
         (
             "md",
@@ -396,42 +409,68 @@ FILE.toml` or any other simulator can run it again.""",
         ),
         (
             "code",
-            """f = Path("out_05/attack/worst/gradient_00.toml")
+            """f = Path("out/05/attack/worst/gradient_00.toml")
 print("\\n".join(f.read_text().splitlines()[:24]))
 rep = run_replay_scenario(f, figures=False)
 print(f"replayed {rep['cost']} {rep['value']:.8g}, reported {rep['reported']:.8g}")""",
         ),
-        ("md", "## Robust tuning: CVaR of the scenario costs"),
+        (
+            "md",
+            """## Robust tuning: min-max fine-tuning from the nominal gains
+
+The nominal tuning first; then a min-max loss (half the minibatch, half a pool of attacked
+scenarios) continues from its gains, and keeps the checkpoint of the lowest worst case of a
+validation attack among those that chatter at most 0.95 of the paper gains and cost at most
+1.1 times the start on validation (`robust.select = "attack"`). The same min-max searched by
+CMA-ES (`robust.method = "cmaes"`, `jaxsmc.tuner.robust_es`): exact rollouts only, the pool's
+worst ITAE minimised with the training scenarios' exact chattering and cost as penalised
+constraints, the same selection.""",
+        ),
         (
             "code",
             """import copy
 from jaxsmc.tuner.config import default_config, validate
 from jaxsmc.tuner.loop import train
+from jaxsmc.tuner.robust_es import cmaes_minmax
 from jaxsmc.tuner.run import Run
 from jaxsmc.robust import attack as A
 from jaxsmc.tuner import reparam as R
 from jaxsmc.workflows.attack_job import nominal_scale
 
 base = default_config()
-base["optim"].update(steps=2 if SMALL else 30, val_every=2 if SMALL else 5, horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
-base["scenarios"].update(batch=4 if SMALL else 16, val=4 if SMALL else 32, test=4 if SMALL else 64)
+base["optim"].update(steps=size(2, 10, 30), val_every=size(2, 5, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
+base["scenarios"].update(batch=size(4, 8, 16), val=size(4, 16, 32), test=size(4, 32, 64))
 base["eval"] = {"T": 0.3 if SMALL else 5.0}
 base["cost"]["chatter_from"] = 0.05 if SMALL else 1.0
 base["baseline"]["method"] = "none"
-base["robust"] = {"mode": "cvar", "alpha": 0.75}
-run = Run(validate(base), jax.devices(), log=lambda s: None)   # one run context: compiled once
-results = {}
-for mode in ("none", "cvar"):
-    run.tc["robust"]["mode"] = mode
-    results[mode] = train(run, Path(f"out_05/tune_{mode}"))["u"]""",
+run = Run(validate(base), jax.devices(), log=lambda s: None)
+results = {"none": train(run, Path("out/05/tune_none"))["u"]}
+
+fine = copy.deepcopy(base)
+fine["optim"].update(lr=0.015, val_every=2)
+fine["cost"]["chatter_cap"] = 0.95
+fine["robust"] = {"mode": "minmax", "pool": size(2, 8, 32), "every": 3, "attack_steps": 1 if SMALL else 2,
+                  "weight": 0.5, "attack_cost": "itae", "select": "attack",
+                  "val_starts": size(2, 16, 64), "val_iters": size(1, 2, 4)}
+run_fine = Run(validate(fine), jax.devices(), log=lambda s: None)
+results["minmax-fine"] = train(run_fine, Path("out/05/tune_minmax_fine"), u_start=results["none"])["u"]
+
+es = copy.deepcopy(fine)
+es["optim"]["steps"] = size(2, 10, 30)   # generations
+es["scenarios"]["batch"] = size(4, 16, 64)
+es["robust"].update(method="cmaes", pool=size(2, 16, 64), attack_starts=size(2, 32, 128),
+                    attack_steps=1 if SMALL else 4, sigma0=0.2)
+run_es = Run(validate(es), jax.devices(), log=lambda s: None)
+results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"), u_start=results["none"])["u"]""",
         ),
         (
             "code",
             """n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
 cfg_e = run.cfg(Te)
-ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, 8 if SMALL else 128)
+ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, size(8, 32, 128))
 rows = []
-for name, u in {"paper": run.u0, "nominal-tuned": results["none"], "CVaR-tuned": results["cvar"]}.items():
+for name, u in {"paper": run.u0, "nominal-tuned": results["none"], "min-max fine-tuned": results["minmax-fine"],
+                "CMA-ES min-max": results["minmax-cmaes"]}.items():
     ho = run.cost_of(u, "test", n, Te)
     ctx.cfg = R.apply(cfg_e, run.params, u)
     worst, _ = A.gradient_attack(ctx, 2 * ctx.starts, seed=7, keep=1)
