@@ -206,6 +206,21 @@ def cmd_evaluate(args):
     _say(res["paths"], t0)
 
 
+def cmd_export(args):
+    from ..export import check_exportable, export_c
+
+    if args.to != "c":
+        raise ConfigError(f"--to: {args.to!r} has no exporter (known: c)")
+    raw = _raw(args)
+    kind = check_exportable(raw)  # before anything is written
+    out = out_dir(args.out)
+    t0 = time.perf_counter()
+    paths = export_c(raw, out)
+    label = W.experiment.controller_label(raw)
+    print(f"{label} ({kind}) as C99 in {out}: compile with  cc -std=c99 -O2 -c jaxsmc_ctrl.c")
+    _say(paths, t0)
+
+
 def cmd_replay(args):
     out = None if args.out is None else out_dir(args.out)
     t0 = time.perf_counter()

@@ -417,6 +417,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=C.cmd_attack)
 
     p = sub.add_parser(
+        "export",
+        parents=[common],
+        formatter_class=_Fmt,
+        help="the controller step as dependency-free C99, for a flight controller",
+        description="Write the discrete controller step of the config (its controller, gains, "
+        "nominal airframe and mixer) as C99: jaxsmc_ctrl.h/.c (jsmc_init, jsmc_step once per "
+        "controller sample), jaxsmc_gains.h (every number, float64) and jaxsmc_replay.c (runs the "
+        "step on recorded inputs). docs/export.md maps its units to the Crazyflie firmware's and "
+        "PX4's interfaces.",
+    )
+    p.add_argument("--to", default="c", help="the language (c)")
+    p.add_argument("out", metavar="DIR", help="output directory")
+    p.set_defaults(func=C.cmd_export)
+
+    p = sub.add_parser(
         "replay",
         formatter_class=_Fmt,
         help="re-run one scenario of an evaluation, or an attack's exported scenario, with its trajectory",
