@@ -382,7 +382,7 @@ from jaxsmc.workflows import run_attack, run_replay_scenario
 
 FULL = os.environ.get("JAXSMC_NOTEBOOK_SIZE") == "full"   # the sizes of the documented runs
 size = lambda ci, default, full: ci if SMALL else (full if FULL else default)  # noqa: E731
-T = 0.3 if SMALL else 5.0
+T = size(0.3, 3.0, 5.0)
 # start at rest on the helix: the ITAE then measures what the disturbance does, not the paper's
 # initial transient (its x0 has a 1 rad tilt)
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}", "sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"])
@@ -390,7 +390,7 @@ dset = Z.DisturbanceSet(K=3, J=1, D=(1.0,) * 6, D_rate=(3.0,) * 6, mass=(0.0, 0.
                         drag=(0.0, 0.0), position=(0.0, 0.0), velocity=(0.0, 0.0), angle=(0.0, 0.0),
                         rate=(0.0, 0.0), step_time=(0.1, 0.25) if SMALL else (0.5, 4.5))
 print(dset.dim(), "coordinates per scenario; ramp rise time", round(dset.tau, 3), "s")
-starts, budget = size((8, 16), (64, 512), (256, 2048))
+starts, budget = size((8, 16), (64, 256), (256, 2048))
 shutil.rmtree("out/05", ignore_errors=True)  # a fresh run: an attack never overwrites one
 res = run_attack(raw, "out/05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
                  popsize=4 if SMALL else 0, log=print)
@@ -438,9 +438,9 @@ from jaxsmc.tuner import reparam as R
 from jaxsmc.workflows.attack_job import nominal_scale
 
 base = default_config()
-base["optim"].update(steps=size(2, 10, 30), val_every=size(2, 5, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
-base["scenarios"].update(batch=size(4, 8, 16), val=size(4, 16, 32), test=size(4, 32, 64))
-base["eval"] = {"T": 0.3 if SMALL else 5.0}
+base["optim"].update(steps=size(2, 6, 30), val_every=size(2, 3, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
+base["scenarios"].update(batch=size(4, 8, 16), val=size(4, 8, 32), test=size(4, 16, 64))
+base["eval"] = {"T": T}
 base["cost"]["chatter_from"] = 0.05 if SMALL else 1.0
 base["baseline"]["method"] = "none"
 run = Run(validate(base), jax.devices(), log=lambda s: None)
@@ -449,16 +449,16 @@ results = {"none": train(run, Path("out/05/tune_none"))["u"]}
 fine = copy.deepcopy(base)
 fine["optim"].update(lr=0.015, val_every=2)
 fine["cost"]["chatter_cap"] = 0.95
-fine["robust"] = {"mode": "minmax", "pool": size(2, 8, 32), "every": 3, "attack_steps": 1 if SMALL else 2,
+fine["robust"] = {"mode": "minmax", "pool": size(2, 4, 32), "every": 3, "attack_steps": 1 if SMALL else 2,
                   "weight": 0.5, "attack_cost": "itae", "select": "attack",
-                  "val_starts": size(2, 16, 64), "val_iters": size(1, 2, 4)}
+                  "val_starts": size(2, 8, 64), "val_iters": size(1, 1, 4)}
 run_fine = Run(validate(fine), jax.devices(), log=lambda s: None)
 results["minmax-fine"] = train(run_fine, Path("out/05/tune_minmax_fine"), u_start=results["none"])["u"]
 
 es = copy.deepcopy(fine)
-es["optim"]["steps"] = size(2, 10, 30)   # generations
-es["scenarios"]["batch"] = size(4, 16, 64)
-es["robust"].update(method="cmaes", pool=size(2, 16, 64), attack_starts=size(2, 32, 128),
+es["optim"]["steps"] = size(2, 4, 30)   # generations
+es["scenarios"]["batch"] = size(4, 8, 64)
+es["robust"].update(method="cmaes", pool=size(2, 8, 64), attack_starts=size(2, 16, 128),
                     attack_steps=1 if SMALL else 4, sigma0=0.2)
 run_es = Run(validate(es), jax.devices(), log=lambda s: None)
 results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"), u_start=results["none"])["u"]""",
@@ -467,7 +467,7 @@ results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"),
             "code",
             """n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
 cfg_e = run.cfg(Te)
-ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, size(8, 32, 128))
+ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, size(8, 16, 128))
 rows = []
 for name, u in {"paper": run.u0, "nominal-tuned": results["none"], "min-max fine-tuned": results["minmax-fine"],
                 "CMA-ES min-max": results["minmax-cmaes"]}.items():

@@ -43,14 +43,8 @@ AMPLIFYING = {"quad1kg", "paper-rotors-clip-backcalc"}
 (measured: inputs perturbed by 1e-15 move the JAX step's own commands by more than 1e-6)."""
 
 
-@pytest.fixture(scope="module", autouse=True)
-def x64():
-    jax.config.update("jax_enable_x64", True)
-    yield
-    jax.config.update("jax_enable_x64", False)
-
-
 def _compile(raw, tmp):
+    assert jax.config.jax_enable_x64  # tests/conftest.py: the comparison is in float64
     export_c(raw, tmp)
     exe = tmp / "replay"
     args = [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-o", str(exe)]
