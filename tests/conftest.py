@@ -1,4 +1,6 @@
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import jax
@@ -6,6 +8,9 @@ import pytest
 
 jax.config.update("jax_num_cpu_devices", 2)  # sharding tests need two devices on a CPU host
 jax.config.update("jax_enable_x64", True)  # tests build float32 configs explicitly where needed
+# the CLI's persistent compilation cache: one of this run's own (its subprocesses share it), not the
+# user's, whose entries another jaxlib or an interrupted run may have left
+os.environ.setdefault("JAXSMC_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsmc-xla-"))
 sys.path.insert(0, str(Path(__file__).parent))
 
 

@@ -50,8 +50,10 @@ def configure_cpu_devices(n: int | None = None) -> int:
 
 
 def enable_compilation_cache(path: str | None = None) -> str:
-    """Persist compiled executables across runs (``~/.cache/jaxsmc/xla`` by default)."""
-    path = path or os.path.join(os.path.expanduser("~"), ".cache", "jaxsmc", "xla")
+    """Persist compiled executables across runs: in ``path``, else ``$JAXSMC_CACHE_DIR``, else
+    ``~/.cache/jaxsmc/xla``."""
+    default = os.path.join(os.path.expanduser("~"), ".cache", "jaxsmc", "xla")
+    path = path or os.environ.get("JAXSMC_CACHE_DIR") or default
     os.makedirs(path, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
