@@ -21,6 +21,13 @@ class _Fmt(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFo
     pass
 
 
+def _set_option(p, help: str) -> None:
+    """``--set KEY=VALUE ...`` (repeatable, into ``args.overrides``)."""
+    p.add_argument(
+        "--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+", default=[], help=help
+    )
+
+
 def _common(full_config: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(add_help=False)
     g = p.add_argument_group("configuration (shared by every command)")
@@ -42,14 +49,9 @@ def _common(full_config: bool = True) -> argparse.ArgumentParser:
         help="sliding surface (default: the preset's controller.surface)",
     )
     g.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
-    g.add_argument(
-        "--set",
-        dest="overrides",
-        metavar="KEY=VALUE",
-        action="extend",
-        nargs="+",
-        default=[],
-        help="override a config field by dotted name, e.g. sim.T=5 "
+    _set_option(
+        g,
+        "override a config field by dotted name, e.g. sim.T=5 "
         "gains.lam1=[90,80,70,80,80,90] disturbance.amplitude=2 command_filter.wn=100",
     )
     g.add_argument(
@@ -189,15 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--from", dest="source", default="crazyflie", help="preset, config file or drone-models:NAME"
     )
     q.add_argument("--base", default=None, help="the preset a drone-models set flies on (default crazyflie)")
-    q.add_argument(
-        "--set",
-        dest="overrides",
-        metavar="KEY=VALUE",
-        action="extend",
-        nargs="+",
-        default=[],
-        help="values of the new airframe, e.g. plant.m=0.25 actuator.tau_up=0.05",
-    )
+    _set_option(q, "values of the new airframe, e.g. plant.m=0.25 actuator.tau_up=0.05")
     q.set_defaults(func=C.cmd_airframe_init)
 
     p = sub.add_parser(
