@@ -14,6 +14,17 @@ os.environ.setdefault("JAXSMC_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsmc-xla-")
 sys.path.insert(0, str(Path(__file__).parent))
 
 
+@pytest.fixture(autouse=True)
+def _no_persistent_cache_in_this_process(monkeypatch):
+    """A CLI command run in this process (``main([...])``) keeps its compiled programs in memory:
+    turning the persistent cache on here would leave it on for every later test of the session,
+    which then serialises each of its executables (in a full run, one such write aborted the
+    process in XLA). Subprocesses still use the run's cache."""
+    import jaxsmc.batch.evaluate
+
+    monkeypatch.setattr(jaxsmc.batch.evaluate, "enable_compilation_cache", lambda path=None: path)
+
+
 @pytest.fixture
 def paper_raw():
     import jaxsmc
