@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -365,9 +366,9 @@ def test_two_processes_gradient_equals_one_process_gradient(tmp_path):
     assert any(np.any(np.asarray(v) != 0) for v in g1["grad"].values())
 
 
-def _kill_second_when(args, ready):
-    """Start ``jaxsmc *args`` as 2 processes (timeout 20 s), SIGKILL process 1 once ``ready()``;
-    returns the processes and the time of the kill."""
+def _kill_when(args, ready, victim=1):
+    """Start ``jaxsmc *args`` as 2 processes (timeout 20 s), SIGKILL process ``victim`` once
+    ``ready()``; returns the processes and the time of the kill."""
     port = free_port()
     procs = [
         subprocess.Popen(
@@ -383,7 +384,7 @@ def _kill_second_when(args, ready):
     while not ready() and time.monotonic() < deadline:
         assert procs[0].poll() is None, procs[0].communicate()[1]
         time.sleep(0.1)
-    procs[1].send_signal(signal.SIGKILL)
+    procs[victim].send_signal(signal.SIGKILL)
     return procs, time.monotonic()
 
 
@@ -391,9 +392,7 @@ def _kill_second_when(args, ready):
 def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
     out = tmp_path / "e"
     args = ["evaluate", "--scenarios", "4096", "--chunk", "256", "--set", "sim.T=1", "--replays", "0"]
-    procs, t_kill = _kill_second_when(
-        [*args, "--out", str(out)], lambda: (out / "chunks/chunk_00001.npz").exists()
-    )
+    procs, t_kill = _kill_when([*args, "--out", str(out)], lambda: (out / "chunks/chunk_00001.npz").exists())
     err = procs[0].communicate(timeout=120)[1]
     assert procs[0].returncode not in (0, None), err
     assert time.monotonic() - t_kill < 40, "not within the timeout"
@@ -414,11 +413,118 @@ def test_a_killed_process_stops_the_other_and_a_rerun_continues(tmp_path):
 
 
 @pytest.mark.slow
+def test_losing_process_0_is_one_line_and_exit_1_on_the_survivor(tmp_path):
+    out = tmp_path / "e"
+    args = ["evaluate", "--scenarios", "4096", "--chunk", "256", "--set", "sim.T=1", "--replays", "0"]
+    procs, t_kill = _kill_when(
+        [*args, "--out", str(out)], lambda: (out / "chunks/chunk_00001.npz").exists(), victim=0
+    )
+    err = procs[1].communicate(timeout=120)[1]
+    assert procs[1].returncode == 1, err
+    assert time.monotonic() - t_kill < 10, "the survivor did not stop at once"
+    lines = [ln for ln in err.splitlines() if not ln.startswith("chunks [")]  # progress lines
+    assert len(lines) == 1, err  # no log of the runtime
+    assert lines[0] == (
+        "jaxsmc evaluate: error: process 1 of 2: the run stopped, process 0 (the coordinator) is "
+        "gone; run the same command again to continue"
+    )
+    assert not (out / "results.npz").exists() and not list(out.rglob(".*.tmp"))
+
+
+def test_link_tells_gone_left_and_bye_apart(monkeypatch):
+    """The link's watcher (jaxsmc.distributed.link): end of file is process 0 gone, ``left`` its
+    leaving on an error (after the grace period), ``bye`` a normal end (nothing called)."""
+    from jaxsmc.distributed import link
+
+    monkeypatch.setattr(link, "GRACE", 0.05)
+    for word, want in ((None, "is gone"), (b"left", "stopped on an error"), (b"bye", None)):
+        a, b = socket.socketpair()
+        got = []
+        t = link.watch(b, got.append)
+        if word is not None:
+            a.sendall(word)
+        a.close()
+        t.join(5)
+        assert not t.is_alive()
+        assert got == [] if want is None else (len(got) == 1 and want in got[0]), (word, got)
+
+
+def test_process_0_leaving_waits_for_the_others(monkeypatch):
+    from jaxsmc.distributed import link
+
+    a, b = socket.socketpair()
+    monkeypatch.setattr(link, "_peers", [a])
+    t0 = time.monotonic()
+    threading.Timer(0.3, b.close).start()  # the other process ends 0.3 s after being told
+    link.leaving()
+    assert 0.25 < time.monotonic() - t0 < link.WAIT
+    monkeypatch.setattr(link, "_peers", [socket.socketpair()[0]])  # one that never ends
+    monkeypatch.setattr(link, "WAIT", 0.2)
+    t0 = time.monotonic()
+    link.leaving()
+    assert time.monotonic() - t0 < 1.0
+
+
+_ABORT = """
+import os, sys
+sys.stderr.write("chunks [#   ] 1/4\\n")
+sys.stderr.write("W1220 03:15:22.026814    8027 preemption_sync_manager.cc:147] Failed to retrieve\\n")
+sys.stderr.write("Additional GRPC error information from remote target coordination_service\\n")
+sys.stderr.write({mine!r})
+sys.stderr.write("F1220 03:15:22.026887    8027 client.h:80] Terminating process because the JAX "
+    "distributed service detected fatal errors. absl::Status: UNAVAILABLE: Failed to send RPC to "
+    "coordination service. Either the leader task was preempted/died/restarted unexpectedly. More\\n")
+sys.stderr.flush()
+os.{end}
+"""
+
+
+@pytest.mark.parametrize(
+    "mine,end,code,want",
+    [
+        (
+            "",
+            "abort()",
+            1,
+            "jaxsmc evaluate: error: process 1 of 2: the run stopped, the distributed "
+            "runtime ended this process (UNAVAILABLE: Failed to send RPC to coordination service. Either "
+            "the leader task was preempted/died/restarted unexpectedly); run the same command again",
+        ),
+        ("jaxsmc evaluate: error: mine\n", "abort()", 1, "jaxsmc evaluate: error: mine"),
+        ("jaxsmc evaluate: error: mine\n", "_exit(2)", 2, "jaxsmc evaluate: error: mine"),
+    ],
+)
+def test_supervisor_turns_a_runtime_abort_into_one_line(capfd, mine, end, code, want):
+    """The parent of a distributed command (jaxsmc.distributed.supervise) keeps the runtime's log
+    back: the child's own error line, else one line of the runtime's status; exit code 1."""
+    from jaxsmc.distributed import supervise
+
+    child = [sys.executable, "-c", _ABORT.format(mine=mine, end=end)]
+    argv = ["evaluate", "--distributed", "--coordinator", "h:1", "--num-processes", "2", "--process-id", "1"]
+    assert supervise.run(argv, "jaxsmc evaluate", "run the same command again", cmd=child) == code
+    err = capfd.readouterr().err.splitlines()
+    assert err == ["chunks [#   ] 1/4", want]
+
+
+def test_supervisor_passes_a_normal_run_through(capfd):
+    from jaxsmc.distributed import supervise
+
+    child = [
+        sys.executable,
+        "-c",
+        "import sys; print('out'); sys.stderr.write('\\rA\\rB\\nW1220 01:02:03.4 9 x.cc:1] w\\n')",
+    ]
+    assert supervise.run(["evaluate"], "jaxsmc evaluate", "again", cmd=child) == 0
+    got = capfd.readouterr()
+    assert got.out == "out\n" and got.err == "\rA\rB\nW1220 01:02:03.4 9 x.cc:1] w\n"
+
+
+@pytest.mark.slow
 def test_a_killed_process_stops_a_distributed_attack_and_resume_continues(tmp_path):
     out = tmp_path / "a"
     args = ["attack", "--set", "sim.T=0.5", "--starts", "64", "--budget", "4096", "--no-figures"]
     args += ["--method", "gradient,random", "--out", str(out)]
-    procs, t_kill = _kill_second_when(args, (out / "attack_state.npz").exists)  # gradient done
+    procs, t_kill = _kill_when(args, (out / "attack_state.npz").exists)  # gradient done
     err = procs[0].communicate(timeout=120)[1]
     assert procs[0].returncode == 1, err
     assert time.monotonic() - t_kill < 40, "not within the timeout"

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from .. import workflows as W
+from ..distributed import supervise
 from ..sim.config import ConfigError, load, read_toml
 from ..tuner.config import TuningError, default_config, validate
 
@@ -155,7 +156,7 @@ def cmd_compare(args):
 
 
 def _progress_printer(label):
-    tty = sys.stderr.isatty()
+    tty = sys.stderr.isatty() or os.environ.get(supervise.TTY) == "1"
 
     def show(p):
         frac = p.done / p.total

@@ -14,8 +14,8 @@ import os
 import sys
 
 from .. import registry
-from ..distributed import DistributedError, describe_failure, leave, resolve, start
-from ..distributed.runtime import AGAIN
+from ..distributed import DistributedError, describe_failure, leave, link, resolve, start, supervise
+from ..distributed.runtime import AGAIN, describe_lost
 from ..sim.config import ConfigError
 from .commands import tune_config
 from .parser import build_parser
@@ -70,6 +70,9 @@ tuning and an attack keep their checkpoint and need ``--resume``)."""
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), "")
+    if "--distributed" in argv and command != "launch" and not supervise.supervised():
+        return supervise.run(argv, f"jaxsmc {command}", CONTINUE.get(command, AGAIN))
     try:
         load_plugins(argv)
     except ConfigError as err:
@@ -94,7 +97,8 @@ def main(argv=None) -> int:
         enable_compilation_cache()
         cluster = _cluster(args)
         if cluster is not None:
-            start(cluster)
+            how = CONTINUE.get(args.command, AGAIN)
+            start(cluster, lambda why: leave(f"{prog}: error: {describe_lost(why, how)}", 1))
             if jax.process_index() != 0:  # process 0 prints the results; errors still go to stderr
                 sys.stdout = open(os.devnull, "w")  # noqa: SIM115
         if getattr(args, "x64", False):
@@ -110,7 +114,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         return _fail(cluster, f"{prog}: interrupted", 130)
     except Exception as err:
-        if cluster is None or not isinstance(err, jax.errors.JaxRuntimeError):
+        if cluster is None:
+            raise
+        if not isinstance(err, jax.errors.JaxRuntimeError):
+            link.leaving()  # process 0: the others leave with a line before the traceback
             raise
         leave(f"{prog}: error: {describe_failure(err, CONTINUE.get(args.command, AGAIN))}", 1)
     return 0

@@ -12,8 +12,10 @@ that differs from the coordinator's, an id it does not expect or twice, is a
 that does not come, or a coordinator that cannot be reached, within the timeout is a
 :class:`DistributedError`.
 
-The protocol is one JSON line each way: ``{"n": N, "id": I}`` and ``{"ok": true}`` or
-``{"error": "...", "bad_input": bool}``.
+The protocol is one JSON line each way: ``{"n": N, "id": I}`` and ``{"ok": true, "link": PORT}``
+or ``{"error": "...", "bad_input": bool}``. On "ok" every other process opens its
+:mod:`~jaxsmc.distributed.link` to process 0 on ``PORT`` (a free port of process 0's), which stays
+open for the run.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import socket
 import time
 
 from ..sim.config import ConfigError
+from . import link
 from .cluster import Cluster
 
 
@@ -103,8 +106,25 @@ def _serve(c: Cluster, deadline: float) -> None:
             else:
                 _send(conn, {"error": error, "bad_input": True})
                 conn.close()
-        for conn in seen.values():
-            _send(conn, {"ok": True} if error is None else {"error": error, "bad_input": bad_input})
+        if error is not None:
+            for conn in seen.values():
+                _send(conn, {"error": error, "bad_input": bad_input})
+        else:
+            with link.listen() as server_link:
+                for conn in seen.values():
+                    _send(conn, {"ok": True, "link": server_link.getsockname()[1]})
+                n = c.num_processes - 1
+                links = link.accept(server_link, n, time.monotonic() + c.timeout)
+            if len(links) < n:
+                for conn in links:
+                    conn.close()
+                error, bad_input = (
+                    f"{n - len(links)} process(es) did not open their link to the coordinator "
+                    f"{c.coordinator} within {c.timeout} s",
+                    False,
+                )
+            else:
+                link.hold(links)
     finally:
         for conn in seen.values():
             conn.close()
@@ -113,8 +133,8 @@ def _serve(c: Cluster, deadline: float) -> None:
         raise (ConfigError if bad_input else DistributedError)(error)
 
 
-def _join(c: Cluster, deadline: float) -> None:
-    """Any other process: say hello to process 0 and wait for its answer."""
+def _join(c: Cluster, deadline: float) -> socket.socket:
+    """Any other process: say hello to process 0, wait for its answer and open the link."""
     host, port = c.host_port
     while True:
         left = deadline - time.monotonic()
@@ -137,13 +157,25 @@ def _join(c: Cluster, deadline: float) -> None:
             )
         if "error" in reply:
             raise (ConfigError if reply.get("bad_input") else DistributedError)(reply["error"])
-        return
+        try:
+            left = max(deadline - time.monotonic(), 1.0)
+            conn = socket.create_connection((host, reply["link"]), timeout=left)
+        except (OSError, KeyError, TypeError):
+            raise DistributedError(
+                f"cannot open the link to the coordinator {c.coordinator} (is it an older jaxsmc?)"
+            ) from None
+        conn.settimeout(None)
+        return conn
 
 
-def rendezvous(c: Cluster) -> None:
+def rendezvous(c: Cluster) -> socket.socket | None:
     """Check that all ``c.num_processes`` processes are there with the same count and distinct ids,
-    within ``c.timeout`` seconds; see the module docstring. A no-op for one process."""
+    within ``c.timeout`` seconds; see the module docstring. Returns this process's link to process
+    0 (None on process 0, which holds the others', and for one process)."""
     if c.num_processes == 1:
-        return
+        return None
     deadline = time.monotonic() + c.timeout
-    (_serve if c.process_id == 0 else _join)(c, deadline)
+    if c.process_id == 0:
+        _serve(c, deadline)
+        return None
+    return _join(c, deadline)

@@ -21,17 +21,20 @@ import jax
 import numpy as np
 
 from ..sim.config import ConfigError
+from . import link
 from .cluster import Cluster
 from .rendezvous import DistributedError, rendezvous
 
 
-def start(c: Cluster) -> None:
+def start(c: Cluster, on_lost: Callable[[str], None] | None = None) -> None:
     """Join the run ``c``: :func:`~jaxsmc.distributed.rendezvous.rendezvous` (when the
     coordinator's address is known), then ``jax.distributed.initialize`` with ``c.timeout`` as
     the initialization and the heartbeat timeout (a process silent that long counts as dead).
-    Must run before JAX starts its backends."""
-    if c.coordinator is not None:
-        rendezvous(c)
+    On every process but 0, when process 0 is gone or has left on an error
+    (:mod:`~jaxsmc.distributed.link`), ``on_lost(why)`` is called on the link's thread; by default
+    it leaves with :func:`describe_lost`'s line and exit code 1. Must run before JAX starts its
+    backends."""
+    conn = rendezvous(c) if c.coordinator is not None else None
     jax.distributed.initialize(
         coordinator_address=c.coordinator,
         num_processes=c.num_processes,
@@ -44,6 +47,8 @@ def start(c: Cluster) -> None:
             f"this process was started as {c.process_id} of {c.num_processes} ({c.source}), the "
             f"coordinator counts it as {jax.process_index()} of {jax.process_count()}"
         )
+    if conn is not None:
+        link.watch(conn, on_lost or (lambda why: leave(f"jaxsmc: error: {describe_lost(why)}", 1)))
 
 
 def is_writer() -> bool:
@@ -89,11 +94,13 @@ def share(fn: Callable[[], Any]) -> Any:
 def leave(message: str, code: int) -> NoReturn:
     """Write ``message`` on stderr and end this process now with ``code``. JAX's normal exit
     waits at a shutdown barrier for every process and, when one is gone, aborts with a page of
-    log; leaving at once skips it. Outputs are written atomically (:mod:`jaxsmc.io`), so nothing
-    is left half-written."""
+    log; leaving at once skips it. Process 0 first tells the others and waits for them
+    (:func:`jaxsmc.distributed.link.leaving`). Outputs are written atomically (:mod:`jaxsmc.io`),
+    so nothing is left half-written."""
     sys.stderr.write(message + "\n")
     sys.stdout.flush()
     sys.stderr.flush()
+    link.leaving()
     os._exit(code)
 
 
@@ -105,10 +112,21 @@ def describe_failure(err: BaseException, how: str = AGAIN) -> str:
     """One line for a runtime error of a multi-process run (a collective that failed because a
     process died or cannot be reached), ending with ``how`` the user continues."""
     first = next((ln.strip() for ln in str(err).splitlines() if ln.strip()), type(err).__name__)
-    return (
-        f"process {jax.process_index()} of {jax.process_count()}: the run stopped, another process "
-        f"is gone or failed ({first[:300]}); {how}"
-    )
+    return describe_lost(f"another process is gone or failed ({first[:300]})", how)
 
 
-__all__ = ["DistributedError", "describe_failure", "is_writer", "leave", "share", "start"]
+def describe_lost(why: str, how: str = AGAIN) -> str:
+    """One line for a multi-process run that stopped because ``why``, ending with ``how`` the user
+    continues."""
+    return f"process {jax.process_index()} of {jax.process_count()}: the run stopped, {why}; {how}"
+
+
+__all__ = [
+    "DistributedError",
+    "describe_failure",
+    "describe_lost",
+    "is_writer",
+    "leave",
+    "share",
+    "start",
+]
