@@ -29,10 +29,10 @@ import time
 import jax
 import numpy as np
 
-from jaxsmc import evaluate as E
-from jaxsmc import scenarios as S
-from jaxsmc.bench import _paper_cost
-from jaxsmc.config import build, load
+from jaxsmc.batch import evaluate as E
+from jaxsmc.batch import scenarios as S
+from jaxsmc.batch.bench import _paper_cost
+from jaxsmc.sim.config import build, load
 
 
 def best(fn, *args, repeats=3):

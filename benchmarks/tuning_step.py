@@ -10,16 +10,16 @@ import time
 import jax
 import jax.numpy as jnp
 
-from jaxsmc.bench import _peak_bytes
-from jaxsmc.evaluate import configure_cpu_devices
+from jaxsmc.batch.bench import _peak_bytes
+from jaxsmc.batch.evaluate import configure_cpu_devices
 
 configure_cpu_devices()
 
 import optax  # noqa: E402
 
-from jaxsmc import evaluate as E  # noqa: E402
-from jaxsmc import reparam as R  # noqa: E402
-from jaxsmc import tuning as TU  # noqa: E402
+from jaxsmc.batch import evaluate as E  # noqa: E402
+from jaxsmc.tuner import reparam as R  # noqa: E402
+from jaxsmc.tuner import tuning as TU  # noqa: E402
 
 
 def best(fn, *a, repeats=2):

@@ -13,7 +13,7 @@ HERE = Path(__file__).parent
 SETUP = """import os
 SMALL = os.environ.get("JAXSMC_NOTEBOOK_SIZE") == "ci"   # CI runs a small version
 import jax
-from jaxsmc.evaluate import configure_cpu_devices
+from jaxsmc.batch.evaluate import configure_cpu_devices
 try:
     configure_cpu_devices()          # one XLA CPU device per core (before JAX starts)
 except RuntimeError:
@@ -40,7 +40,8 @@ fixes one reading (`docs/reading.md`). Two choices matter most here:
         ("code", SETUP),
         (
             "code",
-            """from jaxsmc import experiment, plots
+            """from jaxsmc import plots
+from jaxsmc.workflows import experiment
 T = 4.0 if SMALL else 20.0
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}"])
 results = experiment.compare(raw)
@@ -92,7 +93,9 @@ of the disturbance.""",
         ("code", SETUP),
         (
             "code",
-            """from jaxsmc import evaluate as E, scenarios as S, summary as SM, plots, experiment
+            """from jaxsmc import plots
+from jaxsmc.batch import evaluate as E, scenarios as S, summary as SM
+from jaxsmc.workflows import experiment
 N = 64 if SMALL else 4096
 T = 3.0 if SMALL else 20.0
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}"])
@@ -144,7 +147,10 @@ with the exact controller, and the tracking-versus-chattering trade-off.""",
         (
             "code",
             """import dataclasses, jax.numpy as jnp, optax
-from jaxsmc import scenarios as S, reparam as R, surrogates, tuning as TU
+from jaxsmc.batch import scenarios as S
+from jaxsmc.tuner import reparam as R
+from jaxsmc.control import surrogates
+from jaxsmc.tuner import tuning as TU
 T_train = 1.0 if SMALL else 3.0
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T_train}"])
 cfg = jaxsmc.build(raw)
@@ -193,7 +199,7 @@ recover. Clipping the gradient's norm keeps that step from throwing the gains fa
         ("md", "## Held-out comparison with the exact controller"),
         (
             "code",
-            """from jaxsmc import evaluate as E
+            """from jaxsmc.batch import evaluate as E
 T_test = 3.0 if SMALL else 20.0
 cfg_t = jaxsmc.build(jaxsmc.load("paper", overrides=[f"sim.T={T_test}"]))
 test = S.sample(S.split_key(0, "test"), spec, 32 if SMALL else 256)

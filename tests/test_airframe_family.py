@@ -10,7 +10,7 @@ import pytest
 
 import jaxsmc
 from jaxsmc.batch import scenarios as S
-from jaxsmc.config import ConfigError
+from jaxsmc.sim.config import ConfigError
 
 
 def _draw(n=64, preset="crazyflie", **over):

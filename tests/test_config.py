@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc.config import ConfigError, apply_gains_file, load, read_preset, validate
+from jaxsmc.sim.config import ConfigError, apply_gains_file, load, read_preset, validate
 
 
 def _bad(match, preset="paper", **kw):

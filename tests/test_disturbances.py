@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsmc.disturbances import Sine, Steps, Sum
+from jaxsmc.dynamics.disturbances import Sine, Steps, Sum
 
 
 def test_sine_steps_and_their_sum_have_known_values():
@@ -19,7 +19,7 @@ def test_sine_steps_and_their_sum_have_known_values():
 
 
 def test_gust_is_stationary_with_its_sigma():
-    from jaxsmc.disturbances import Gust
+    from jaxsmc.dynamics.disturbances import Gust
 
     B = 400
     g = Gust(sigma=np.full((3, B), 0.5), tau=np.full(B, 2.0), seed=np.arange(B, dtype=np.uint32))

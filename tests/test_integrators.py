@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxsmc
-from jaxsmc.integrators import euler, rk4
+from jaxsmc.sim.integrators import euler, rk4
 
 
 def _plant(raw):
@@ -14,7 +14,7 @@ def _plant(raw):
 
 def _open_loop(integrator, dt, p, T=1.0):
     U = jnp.array([26.0, 0.02, -0.01, 0.005])
-    rhs = lambda t, x: jaxsmc.dynamics(x, U, 0.3 * jnp.sin(2.0 * t) * jnp.ones(6), p)  # noqa: E731
+    rhs = lambda t, x: jaxsmc.dynamics.quadrotor.dynamics(x, U, 0.3 * jnp.sin(2.0 * t) * jnp.ones(6), p)  # noqa: E731
     x0 = jnp.array([0.1, 0.2, -0.1, 0.0, 1.0, 0.1, 0.05, 0.1, -0.05, 0.0, 0.1, 0.2])
     n = round(T / dt)
 

@@ -4,8 +4,8 @@ import pytest
 
 import jaxsmc
 from jaxsmc.cli import main
-from jaxsmc.config import ConfigError
 from jaxsmc.sim import layers
+from jaxsmc.sim.config import ConfigError
 
 
 def _write(path, text):

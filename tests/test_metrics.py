@@ -3,8 +3,8 @@
 import jax.numpy as jnp
 import numpy as np
 
-from jaxsmc import metrics as M
-from jaxsmc import tuning as TU
+from jaxsmc.sim import metrics as M
+from jaxsmc.tuner import tuning as TU
 
 
 def _stream(e, U, dt=1e-3, tol=0.02, cutoff=20.0, tv_from=0.0):

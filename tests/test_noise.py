@@ -5,7 +5,7 @@ import numpy as np
 
 
 def test_counter_noise_is_standard_normal_and_position_free():
-    from jaxsmc import noise
+    from jaxsmc.dynamics import noise
 
     seeds = jnp.arange(5000, dtype=jnp.uint32)
     z = np.asarray(noise.normal(seeds, 17, 12, jnp.float64))

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc import scenarios as S
-from jaxsmc.config import ConfigError, load, read_preset, validate
+from jaxsmc.batch import scenarios as S
 from jaxsmc.control.pid import GAINS, CascadedPID
-from jaxsmc.metrics import Metrics
+from jaxsmc.sim.config import ConfigError, load, read_preset, validate
+from jaxsmc.sim.metrics import Metrics
 
 HOVER = [
     "reference.kind=hover",

@@ -19,7 +19,9 @@ def test_the_quadrotor_stage_is_eq_1_and_tracks_the_six_positions_and_angles(pap
     p = jaxsmc.build(paper_raw, np.float64).plant
     x1 = jnp.linspace(-0.5, 0.5, 12)
     U, d = jnp.asarray([25.0, 0.1, -0.1, 0.02]), jnp.full(6, 0.3)
-    np.testing.assert_array_equal(np.asarray(q.rhs(x1, U, d, p)), np.asarray(jaxsmc.dynamics(x1, U, d, p)))
+    np.testing.assert_array_equal(
+        np.asarray(q.rhs(x1, U, d, p)), np.asarray(jaxsmc.dynamics.quadrotor.dynamics(x1, U, d, p))
+    )
     np.testing.assert_allclose(
         np.asarray(q.vjp_rhs(x1, U, d, p)), np.asarray(q.rhs(x1, U, d, p)), rtol=1e-14, atol=1e-14
     )

@@ -47,7 +47,7 @@ def test_a_plugin_missing_a_method_is_named():
 def test_a_plugin_gain_that_clashes_or_is_not_a_gainspec_is_refused():
     class Clash(_NoCall):
         name = "clash"
-        GAINS = {"lam1": jaxsmc.surfaces.ITSMC.GAINS["lam1"]}
+        GAINS = {"lam1": jaxsmc.control.surfaces.ITSMC.GAINS["lam1"]}
 
         def __call__(self, *a):
             return a

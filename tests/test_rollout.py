@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxsmc
-from jaxsmc import metrics as M
+from jaxsmc.sim import metrics as M
 
 
 def _cfg(overrides=(), surface=None, dtype=np.float64):
@@ -21,7 +21,10 @@ def test_vmap_equals_one_by_one():
         lambda a: (
             jaxsmc.rollout(
                 jax.tree.map(lambda x: x, base).__class__(
-                    **{**base.__dict__, "disturbance": jaxsmc.disturbances.Sine(a, base.disturbance.omega)}
+                    **{
+                        **base.__dict__,
+                        "disturbance": jaxsmc.dynamics.disturbances.Sine(a, base.disturbance.omega),
+                    }
                 ),
                 store=False,
             ).metrics

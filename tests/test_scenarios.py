@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxsmc import scenarios as S
-from jaxsmc.config import ConfigError
+from jaxsmc.batch import scenarios as S
+from jaxsmc.sim.config import ConfigError
 
 ALL = {fam: {} for fam in S.FAMILIES}
 
@@ -64,7 +64,7 @@ def test_sines_respect_assumption_2_bounds():
     np.testing.assert_allclose(np.sum(np.abs(amp) * freq, axis=1), xi, rtol=1e-5)
     assert np.all(D <= 0.8 * (1 + 1e-6)) and np.all(xi <= 1.0 * (1 + 1e-6))
     # the realised disturbance never exceeds its bounds, nor does its derivative (dense check)
-    from jaxsmc.disturbances import Sines
+    from jaxsmc.dynamics.disturbances import Sines
 
     d = Sines(amp, freq, np.asarray(sc.sines["phase"]))
     t = np.linspace(0, 20, 4001)

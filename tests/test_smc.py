@@ -9,7 +9,7 @@ def test_closed_loop_hover_needs_only_gravity_cancelling_thrust(paper_raw):
     """At the hover set-point with no disturbance the controller outputs U = (m g, 0, 0, 0) and the
     errors stay exactly zero, for every surface."""
     for surface in ("itsmc", "lsmc", "tsmc"):
-        raw = jaxsmc.config.apply_overrides(
+        raw = jaxsmc.sim.config.apply_overrides(
             paper_raw,
             {
                 "reference.kind": "hover",
@@ -20,7 +20,7 @@ def test_closed_loop_hover_needs_only_gravity_cancelling_thrust(paper_raw):
                 "sim.x0": [0.5, 0, -0.5, 0, 2.0, 0, 0, 0, 0, 0, 0, 0],
             },
         )
-        cfg = jaxsmc.build(jaxsmc.config.validate(raw), np.float64)
+        cfg = jaxsmc.build(jaxsmc.sim.config.validate(raw), np.float64)
         res = jaxsmc.simulate(cfg)
         U = np.asarray(res.traj.U)
         np.testing.assert_allclose(U[:, 0], 2.5 * 9.8, rtol=1e-12)

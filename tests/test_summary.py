@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc import evaluate as E
-from jaxsmc import scenarios as S
-from jaxsmc import summary as SM
-from jaxsmc.metrics import Metrics
+from jaxsmc.batch import evaluate as E
+from jaxsmc.batch import scenarios as S
+from jaxsmc.batch import summary as SM
+from jaxsmc.sim.metrics import Metrics
 
 
 def _cfg(T=0.5, surface=None):

@@ -67,5 +67,5 @@ def test_builtin_surfaces_are_registered_with_disjoint_gains():
         assert isinstance(tables[name], cls) and tables[name].name == name
     names = [g for t in (*tables.values(), registry.SWITCHING["adaptive_st"]) for g in t.GAINS]
     assert len(names) == len(set(names)) == 4 + 1 + 3 + 7
-    specs = jaxsmc.config.gain_specs(jaxsmc.load("paper"))
+    specs = jaxsmc.sim.config.gain_specs(jaxsmc.load("paper"))
     assert set(names) <= set(specs)

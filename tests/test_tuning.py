@@ -16,11 +16,11 @@ import pytest
 from tiny_tuning import ES_MINMAX, tiny
 
 import jaxsmc
-from jaxsmc import reparam as R
-from jaxsmc import scenarios as S
-from jaxsmc import surrogates
-from jaxsmc import tuning as TU
-from jaxsmc.config import ConfigError
+from jaxsmc.batch import scenarios as S
+from jaxsmc.control import surrogates
+from jaxsmc.sim.config import ConfigError
+from jaxsmc.tuner import reparam as R
+from jaxsmc.tuner import tuning as TU
 
 
 def test_reparam_round_trips_and_respects_bounds():
@@ -70,7 +70,7 @@ def test_surrogate_gradients_at_zero_are_the_surrogates(mode):
 
 def _hover_thrust_cost(mode, x0):
     """Gains -> sum U² of the controller's second step, hovering at (0, 0, 1) from ``x0``, float64."""
-    raw = jaxsmc.config.apply_overrides(
+    raw = jaxsmc.sim.config.apply_overrides(
         jaxsmc.load("paper"),
         {
             "reference.kind": "hover",
@@ -80,7 +80,7 @@ def _hover_thrust_cost(mode, x0):
         },
     )
     cfg = dataclasses.replace(
-        jaxsmc.build(jaxsmc.config.validate(raw), np.float64), ops=surrogates.make(mode)
+        jaxsmc.build(jaxsmc.sim.config.validate(raw), np.float64), ops=surrogates.make(mode)
     )
     ctrl = jaxsmc.Cascade("itsmc", ops=cfg.ops)
 
@@ -363,7 +363,7 @@ def test_the_tuning_namespace_keeps_the_single_module_names():
         "heldout_markdown",
         "gains_toml",
     ]
-    assert set(old) <= set(TU.__all__) and jaxsmc.tuning is TU and TU.R is R
+    assert set(old) <= set(TU.__all__) and jaxsmc.tuner.tuning is TU and TU.R is R
     for name in TU.__all__:
         homes = [m for m in (baselines, config, cost, loop, report, robust_es, run) if name in vars(m)]
         assert homes and all(getattr(m, name) is getattr(TU, name) for m in homes), name

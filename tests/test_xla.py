@@ -48,7 +48,7 @@ def test_plant_backward_pass_equals_autodiff_of_eq1(paper_raw):
     single unbatched scenario with a spinning rotor (Omega_r != 0)."""
     import dataclasses
 
-    from jaxsmc import scenarios as S
+    from jaxsmc.batch import scenarios as S
 
     cfg = jaxsmc.build(paper_raw, np.float64)
     batched = S.apply(cfg, S.sample(S.split_key(0, "test"), S.load_spec("model"), 5)).plant

@@ -13,8 +13,10 @@ from pathlib import Path
 
 import _common
 
-from jaxsmc import config, experiment, plots
+from jaxsmc import plots
 from jaxsmc.io import atomic_write, write_json
+from jaxsmc.sim import config
+from jaxsmc.workflows import experiment
 
 # starting gains other than the printed ones (the printed ASTLSMC gains diverge everywhere)
 START = {"lsmc": _common.HERE / "lsmc_start.toml"}

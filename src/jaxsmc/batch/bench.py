@@ -1,7 +1,7 @@
 """``jaxsmc bench``: throughput of the full paper closed loop (cascade, three loops each way,
 command filter, RK4) in scenario-steps per second, forward and forward + reverse-mode gradient
 (of a scalar cost with respect to every controller gain and the command filter's ωn: what a
-tuning differentiates, see :func:`jaxsmc.evaluate.make_value_and_grad`), for several batch sizes
+tuning differentiates, see :func:`jaxsmc.batch.evaluate.make_value_and_grad`), for several batch sizes
 and both precisions. Compile time is reported apart; peak memory is XLA's own accounting of the
 compiled executable (arguments + outputs + temporaries, all devices).
 

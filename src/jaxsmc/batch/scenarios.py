@@ -12,7 +12,7 @@ family      what it draws (per scenario)
 ``sines``   per channel K sinusoids, frequencies in ``freq`` (rad/s), random phases; amplitudes
             scaled so that :math:`|d_i| \le D` and :math:`|\dot d_i| \le \xi` (Assumption 2) with
             D in ``D`` and ξ in ``xi`` drawn per scenario; the bounds reached are reported
-``gusts``   Dryden-style coloured noise on x, y, z (:class:`~jaxsmc.disturbances.Gust`): intensity
+``gusts``   Dryden-style coloured noise on x, y, z (:class:`~jaxsmc.dynamics.disturbances.Gust`): intensity
             σ in ``sigma`` (m/s²) per axis, correlation time L/V with L in ``length_scale`` (m),
             V = ``airspeed`` (m/s)
 ``steps``   ``J`` steps per channel at times in ``time`` (s), sizes in ``size`` (breaks Assumption 2)

@@ -1,6 +1,6 @@
 r"""Per-scenario result tables and their summary statistics.
 
-Every metric of :class:`~jaxsmc.metrics.Metrics` becomes columns named ``metric.channel``
+Every metric of :class:`~jaxsmc.sim.metrics.Metrics` becomes columns named ``metric.channel``
 (``rmse.x``, ``tv_rate.U2``, ...). The summary gives, over the scenarios that did **not** diverge,
 mean, std, 5th/50th/95th percentiles and the worst case (maximum: every metric here is
 better when smaller); ``conv_time`` is summarised over scenarios where that channel converged and

@@ -8,12 +8,12 @@ A surface has two pure functions:
   (:math:`a_{eq} = \text{nominal} + \text{acc\_corr}`, chosen so that :math:`\dot S = 0` on the
   nominal model), and the time derivative of its memory (integrated by the controller).
 
-``e`` is measured minus reference, ``de`` its time derivative, ``gains`` a :class:`~jaxsmc.gains.Gains`
-sliced to the group's channels, ``ops`` the group's :class:`~jaxsmc.surrogates.Ops` (sign and
-fractional powers, exact or with surrogate derivatives). Each surface owns its gains, a table
-``GAINS`` of :class:`~jaxsmc.control.gains.GainSpec`. A new surface is a class with ``name``,
-``GAINS`` and these two methods, registered with :func:`jaxsmc.registry.register_surface`
-(``docs/architecture.md``).
+``e`` is measured minus reference, ``de`` its time derivative, ``gains`` a
+:class:`~jaxsmc.control.gains.Gains` sliced to the group's channels, ``ops`` the group's
+:class:`~jaxsmc.control.surrogates.Ops` (sign and fractional powers, exact or with surrogate
+derivatives). Each surface owns its gains, a table ``GAINS`` of
+:class:`~jaxsmc.control.gains.GainSpec`. A new surface is a class with ``name``, ``GAINS`` and these
+two methods, registered with :func:`jaxsmc.registry.register_surface` (``docs/architecture.md``).
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
   steady-state chattering without the reaching transient), :math:`T_c` their duration.
   ``tv_head``: the variation before :math:`t_c`, :math:`\sum_{k:\,t_k < t_c} |U_{j,k} - U_{j,k-1}|`
   (0 when :math:`t_c = 0`); with it a short rollout estimates a longer one's index (the tail's
-  rate continued), see :func:`jaxsmc.tuning.chatter_estimate`.
+  rate continued), see :func:`jaxsmc.tuner.tuning.chatter_estimate`.
 * ``hf_share``: share of the input's power above ``cutoff_hz``: energy of :math:`U_j` after a
   second-order high-pass (two cascaded first-order Tustin sections
   :math:`y_k = a(u_k - u_{k-1}) - b\,y_{k-1}`, :math:`a = K/(1+K)`, :math:`b = (1-K)/(1+K)`,

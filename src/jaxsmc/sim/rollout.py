@@ -22,7 +22,7 @@ At sample :math:`k`, :math:`t_k = k\,\Delta t` (SPEC, discrete-time semantics):
 
 How the rollout is differentiated is the ``adjoint`` (:mod:`jaxsmc.sim.adjoint`).
 
-Metrics are accumulated in the carry (:mod:`jaxsmc.metrics`), so ``store=False`` rollouts keep no
+Metrics are accumulated in the carry (:mod:`jaxsmc.sim.metrics`), so ``store=False`` rollouts keep no
 per-step data. A sample whose next state or input is non-finite, or leaves the divergence bound,
 ends the valid part of the rollout: the state and memory freeze there, ``diverged`` and ``t_div``
 are reported, and later logged samples repeat the last valid values (``valid`` is false).

@@ -37,7 +37,7 @@ def controller_label(raw: dict) -> str:
 
 
 def run(raw: dict, scenario=None, apply_fn=apply) -> dict:
-    """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.scenarios` on top,
+    """Simulate a validated raw config (optionally one scenario of :mod:`jaxsmc.batch.scenarios` on top,
     or another batch of one that ``apply_fn(cfg, scenario)`` turns into a config);
     return numpy ``t, x, U, e, S, zeta1, valid``, the actuator's logged ``actuator`` dict (rotor
     speeds, thrusts, saturation; empty for the ideal actuator), ``metrics`` (a JSON-ready dict),
