@@ -24,7 +24,4 @@ def test_every_cited_repository_path_exists(md):
 
 def test_the_check_sees_paths():
     assert "tests/test_registry.py" in _cited(ROOT / "docs" / "architecture.md")
-    assert (
-        not PATH.search("tuning/pid-<preset>.toml")
-        or PATH.search("tuning/pid-<preset>.toml").group(1) != "tuning/pid"
-    )
+    assert PATH.search("see `tuning/pid-<preset>.toml`") is None  # a pattern, not a path
