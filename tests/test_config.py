@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc.sim.config import ConfigError, apply_gains_file, load, read_preset, validate
+from jaxsmc.sim.config import ConfigError, load, read_preset, validate
+from jaxsmc.sim.gains_file import apply_gains_file
 
 
 def _bad(match, preset="paper", **kw):
@@ -96,7 +97,7 @@ def test_build_dtype():
 
 
 def test_a_gains_file_knows_its_controller_and_airframe(tmp_path, capsys):
-    from jaxsmc.sim.config import airframe_hash
+    from jaxsmc.sim.gains_file import airframe_hash
 
     raw = jaxsmc.load("crazyflie")
     h = airframe_hash(raw)

@@ -16,6 +16,7 @@ import _common
 from jaxsmc import plots
 from jaxsmc.io import atomic_write, write_json
 from jaxsmc.sim import config
+from jaxsmc.sim.gains_file import apply_gains_file
 from jaxsmc.workflows import experiment
 
 # starting gains other than the printed ones (the printed ASTLSMC gains diverge everywhere)
@@ -77,9 +78,7 @@ if __name__ == "__main__":
         rows[name] = json.loads((run / "heldout.json").read_text())
         for gains, r in rows[name].items():
             lines.append(_row(f"{label}, {gains}", r))
-        drawn[f"{label} (tuned)"] = experiment.run(
-            config.validate(config.apply_gains_file(raw, run / "gains.toml"))
-        )
+        drawn[f"{label} (tuned)"] = experiment.run(config.validate(apply_gains_file(raw, run / "gains.toml")))
     out = root / "compare_tuned"
     paths = experiment.write_tables(drawn, out, raw["sim"]["T"])
     first = next(iter(drawn.values()))

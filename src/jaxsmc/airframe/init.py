@@ -13,7 +13,8 @@ from pathlib import Path
 from .._schema import ConfigError
 from ..io import atomic_write
 from ..sim import config as C
-from ..sim.config import load, packaged_controller_file
+from ..sim.config import load
+from ..sim.gains_file import packaged_controller_file
 from . import drone_models as DM
 from .start import start_gains, start_pid_gains
 

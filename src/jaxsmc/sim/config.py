@@ -47,7 +47,6 @@ __all__ = [
     "Field",
     "SECTIONS",
     "SimSettings",
-    "apply_gains_file",
     "apply_overrides",
     "build",
     "check_value",
@@ -355,67 +354,6 @@ def _split(item: str):
     return key.strip(), value.strip()
 
 
-def apply_gains_file(raw: dict, path: str | Path) -> dict:
-    """Override ``[gains]`` (any subset) from a gains TOML file such as a tuning run's ``gains.toml``;
-    an optional ``[command_filter]`` table sets ``wn``; ``[meta]`` is informational."""
-    data = read_toml(path, "gains file")
-    for section in data:
-        if section not in ("gains", "command_filter", "meta"):
-            raise ConfigError(
-                f"gains file {str(path)!r}: unknown section {section!r} "
-                "(expected [gains], optionally [command_filter] and [meta])"
-            )
-    gains = data.get("gains")
-    if not isinstance(gains, dict) or not gains:
-        raise ConfigError(f"gains file {str(path)!r}: no [gains] table")
-    _check_controller(data.get("meta", {}), _kind(raw, "controller"), path)
-    raw = copy.deepcopy(raw)
-    raw.setdefault("gains", {})
-    for key, value in gains.items():
-        if key not in gain_specs(raw):
-            raise ConfigError(f"gains file {str(path)!r}: unknown key gains.{key!r}")
-        raw["gains"][key] = value
-    for key, value in data.get("command_filter", {}).items():
-        if key != "wn":
-            raise ConfigError(f"gains file {str(path)!r}: unknown key command_filter.{key!r}")
-        raw["command_filter"]["wn"] = value
-    return raw
-
-
-def airframe_hash(raw: dict) -> str:
-    """A short hash of a validated config's ``[plant]`` and ``[actuator]``: the airframe a gains
-    file was tuned on (``[meta] airframe_hash``)."""
-    import hashlib
-    import json
-
-    text = json.dumps({k: raw[k] for k in ("plant", "actuator")}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:12]
-
-
-def _check_controller(meta: dict, kind: str, path) -> None:
-    if "controller" in meta and meta["controller"] != kind:
-        raise ConfigError(
-            f"gains file {str(path)!r}: tuned for controller {meta['controller']!r}, "
-            f"the config's controller.kind is {kind!r}"
-        )
-
-
-def check_gains_meta(raw: dict, path, strict: bool = False) -> None:
-    """A gains file's ``[meta]`` against the validated config it was applied to: another
-    controller kind is a :class:`ConfigError` naming both; another airframe (``airframe_hash``) a
-    warning on stderr, or with ``strict`` an error. A file without them (older runs) passes."""
-    meta = read_toml(path, "gains file").get("meta", {})
-    _check_controller(meta, _kind(raw, "controller"), path)
-    if "airframe_hash" in meta and meta["airframe_hash"] != airframe_hash(raw):
-        msg = (
-            f"gains file {str(path)!r}: tuned on airframe {meta.get('airframe', '?')!r} "
-            f"({meta['airframe_hash']}), the config's [plant] and [actuator] differ ({airframe_hash(raw)})"
-        )
-        if strict:
-            raise ConfigError(msg)
-        print(f"warning: {msg}", file=sys.stderr)
-
-
 def resolve_source(preset: str, file: str | Path | None = None) -> tuple[dict, dict]:
     """The raw config of ``file`` (a TOML file) or else ``preset`` (a packaged preset's name, or
     a file), its bases merged in (``extends``, :mod:`jaxsmc.sim.layers`), and where each value
@@ -441,15 +379,17 @@ def load(
     apply the overrides that choose stages (the
     ``[controller]`` keys and every ``*.kind``: they decide which gains there are), a gains file,
     a surface choice and the other overrides, in that order, and validate; then the gains file's
-    ``[meta]`` against the result (:func:`check_gains_meta`, ``strict``). Returns the validated
-    raw dict."""
+    ``[meta]`` against the result (:func:`~jaxsmc.sim.gains_file.check_gains_meta`, ``strict``).
+    Returns the validated raw dict."""
+    from .gains_file import apply_gains_file, check_gains_meta, packaged_controller
+
     raw = resolve_source(preset, file)[0]
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     stages = lambda key: key.startswith("controller.") or key.endswith(".kind")  # noqa: E731
     own_kind = _kind(raw, "controller")
     raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
     if gains_file is None and _kind(raw, "controller") != own_kind:
-        raw = _packaged_controller(raw, preset if file is None else None, own_kind)
+        raw = packaged_controller(raw, preset if file is None else None, own_kind)
         raw = apply_overrides(
             raw, {k: v for k, v in items if k.startswith("controller.") and k != "controller.kind"}
         )
@@ -460,40 +400,6 @@ def load(
     raw = validate(apply_overrides(raw, [(k, v) for k, v in items if not stages(k)]))
     if gains_file is not None:
         check_gains_meta(raw, gains_file, strict)
-    return raw
-
-
-def packaged_controller_file(preset: str | None, kind: str):
-    """The airframe's own controller of kind ``kind`` (a ``[controller]`` and a ``[gains]``
-    table): for a packaged preset ``presets/controllers/<preset>-<kind>.toml``, for a config file
-    ``<stem>-<kind>.toml`` beside it (``jaxsmc airframe init`` writes one); None if there is none."""
-    if preset is None:
-        return None
-    if preset.endswith(".toml") or "/" in preset:
-        f = Path(preset).with_name(f"{Path(preset).stem}-{kind}.toml")
-        return f if f.is_file() else None
-    f = resources.files("jaxsmc").joinpath("presets", "controllers", f"{preset}-{kind}.toml")
-    return f if f.is_file() else None
-
-
-def _packaged_controller(raw: dict, preset: str | None, own_kind: str) -> dict:
-    """``raw``, whose controller kind an override changed from ``own_kind``, with the airframe's
-    packaged controller of that kind (its settings and tuned gains) when there is one, said once
-    on the console; without one, a note that the kind's default gains are the paper airframe's."""
-    kind = _kind(raw, "controller")
-    f = packaged_controller_file(preset, kind)
-    if f is None:
-        if preset != "paper":
-            _say_once(
-                f"note: controller.kind = {kind!r}: its default gains (the paper airframe's); this airframe "
-                f"has no {kind} file of its own (NAME-{kind}.toml beside it): tune them or give --gains"
-            )
-        return raw
-    data = tomllib.loads(f.read_text())
-    raw = copy.deepcopy(raw)
-    raw["controller"] = dict(data["controller"])
-    raw["gains"] = dict(data["gains"])
-    _say_once(f"note: controller.kind = {kind!r} on {preset!r}: its own settings and gains ({f.name})")
     return raw
 
 

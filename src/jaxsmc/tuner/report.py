@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..io import toml_dumps
-from ..sim.config import airframe_hash
+from ..sim.gains_file import airframe_hash
 from . import reparam as R
 from .config import base_raw
 from .cost import make_cost, normalizers

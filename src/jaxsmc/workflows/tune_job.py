@@ -17,7 +17,8 @@ from ..batch import long_horizon as LH
 from ..batch.evaluate import select_devices
 from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json
-from ..sim.config import apply_gains_file, validate
+from ..sim.config import validate
+from ..sim.gains_file import apply_gains_file
 from ..tuner import reparam as R
 from ..tuner.baselines import run_baseline
 from ..tuner.config import base_raw
