@@ -12,7 +12,6 @@ from pathlib import Path
 
 from .._schema import ConfigError
 from ..io import atomic_write
-from ..sim import config as C
 from ..sim.config import load
 from ..sim.gains_file import packaged_controller_file
 from . import drone_models as DM
@@ -121,10 +120,7 @@ def write_airframe(path: str | Path, source: str, *, base: str | None = None, ov
         loaded = load(str(trial))  # the files must load as written
         if pid is not None:
             trial_pid.write_text(pid)
-            # the trial's own note would name the trial file: counted as said
-            said = f"its own settings and gains ({trial_pid.name})"
-            C._SAID.add(f"note: controller.kind = 'pid' on {str(trial)!r}: {said}")
-            load(str(trial), overrides=["controller.kind=pid"])
+            load(str(trial), overrides=["controller.kind=pid"], quiet=True)  # its note names the trial
     finally:
         trial.unlink(missing_ok=True)
         trial_pid.unlink(missing_ok=True)

@@ -374,13 +374,15 @@ def load(
     gains_file: str | Path | None = None,
     surface: str | None = None,
     strict: bool = False,
+    quiet: bool = False,
 ) -> dict:
     """Read a preset (or a config ``file``; either may extend another, :func:`resolve_source`),
     apply the overrides that choose stages (the
     ``[controller]`` keys and every ``*.kind``: they decide which gains there are), a gains file,
     a surface choice and the other overrides, in that order, and validate; then the gains file's
     ``[meta]`` against the result (:func:`~jaxsmc.sim.gains_file.check_gains_meta`, ``strict``).
-    Returns the validated raw dict."""
+    ``quiet``: no note on the console about the controller taken. Returns the validated raw
+    dict."""
     from .gains_file import apply_gains_file, check_gains_meta, packaged_controller
 
     raw = resolve_source(preset, file)[0]
@@ -389,7 +391,7 @@ def load(
     own_kind = _kind(raw, "controller")
     raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
     if gains_file is None and _kind(raw, "controller") != own_kind:
-        raw = packaged_controller(raw, preset if file is None else None, own_kind)
+        raw = packaged_controller(raw, preset if file is None else None, own_kind, quiet)
         raw = apply_overrides(
             raw, {k: v for k, v in items if k.startswith("controller.") and k != "controller.kind"}
         )

@@ -90,15 +90,17 @@ def packaged_controller_file(preset: str | None, kind: str):
     return f if f.is_file() else None
 
 
-def packaged_controller(raw: dict, preset: str | None, own_kind: str) -> dict:
+def packaged_controller(raw: dict, preset: str | None, own_kind: str, quiet: bool = False) -> dict:
     """``raw``, whose controller kind an override changed from ``own_kind``, with the airframe's
     packaged controller of that kind (its settings and tuned gains) when there is one, said once
-    on the console; without one, a note that the kind's default gains are the paper airframe's."""
+    on the console (unless ``quiet``); without one, a note that the kind's default gains are the
+    paper airframe's."""
     kind = _kind(raw, "controller")
     f = packaged_controller_file(preset, kind)
+    say = (lambda note: None) if quiet else _say_once
     if f is None:
         if preset != "paper":
-            _say_once(
+            say(
                 f"note: controller.kind = {kind!r}: its default gains (the paper airframe's); this airframe "
                 f"has no {kind} file of its own (NAME-{kind}.toml beside it): tune them or give --gains"
             )
@@ -107,7 +109,7 @@ def packaged_controller(raw: dict, preset: str | None, own_kind: str) -> dict:
     raw = copy.deepcopy(raw)
     raw["controller"] = dict(data["controller"])
     raw["gains"] = dict(data["gains"])
-    _say_once(f"note: controller.kind = {kind!r} on {preset!r}: its own settings and gains ({f.name})")
+    say(f"note: controller.kind = {kind!r} on {preset!r}: its own settings and gains ({f.name})")
     return raw
 
 
