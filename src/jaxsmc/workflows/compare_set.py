@@ -51,12 +51,13 @@ def parse_controllers(text: str) -> list[tuple[str, str | None]]:
 def resolve(preset: str, config: str | None, overrides: list, items: list, log=print) -> dict:
     """The validated config of each controller (label -> raw), all checked before any run."""
     raws = {}
+    base = None  # the config as given, read once when a surface is named
     for name, gains in items:
         over = list(overrides)
         if name in registry.CONTROLLERS:
             over.append(f"controller.kind={name}")
         else:
-            base = load(preset, file=config, overrides=overrides)
+            base = base or load(preset, file=config, overrides=overrides)
             if "surface" not in base["controller"]:
                 raise ConfigError(f"--controllers {name}: the config's controller has no sliding surface")
             over.append(f"controller.surface={name}")
