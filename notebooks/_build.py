@@ -376,7 +376,9 @@ with random search and CMA-ES at the same rollout budget, replays an exported wo
 fine-tunes the nominal gains against attacked scenarios (min-max: by the gradient, and by
 CMA-ES with the exact chattering as a constraint).
 
-Sizes: `JAXSMC_NOTEBOOK_SIZE=ci` is the tests' (seconds), unset the default (a few minutes on 2 cores), `full` the documented runs'.""",
+Sizes: `JAXSMC_NOTEBOOK_SIZE=ci` is the tests' (every cell at toy sizes), unset the default (under
+five minutes on 2 cores, mostly compilation; the gradient min-max fine-tuning is left out), `full`
+the documented runs' (not timed here).""",
         ),
         ("code", SETUP),
         (
@@ -388,7 +390,7 @@ from jaxsmc.workflows import run_attack, run_replay_scenario
 
 FULL = os.environ.get("JAXSMC_NOTEBOOK_SIZE") == "full"   # the sizes of the documented runs
 size = lambda ci, default, full: ci if SMALL else (full if FULL else default)  # noqa: E731
-T = size(0.3, 3.0, 5.0)
+T = size(0.3, 2.0, 5.0)
 # start at rest on the helix: the ITAE then measures what the disturbance does, not the paper's
 # initial transient (its x0 has a 1 rad tilt)
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}", "sim.x0=[1,0,0,1,0,0.5,0,0,0,0,0,0]"])
@@ -396,7 +398,7 @@ dset = Z.DisturbanceSet(K=3, J=1, D=(1.0,) * 6, D_rate=(3.0,) * 6, mass=(0.0, 0.
                         drag=(0.0, 0.0), position=(0.0, 0.0), velocity=(0.0, 0.0), angle=(0.0, 0.0),
                         rate=(0.0, 0.0), step_time=(0.1, 0.25) if SMALL else (0.5, 4.5))
 print(dset.dim(), "coordinates per scenario; ramp rise time", round(dset.tau, 3), "s")
-starts, budget = size((8, 16), (64, 256), (256, 2048))
+starts, budget = size((8, 16), (64, 192), (256, 2048))
 shutil.rmtree("out/05", ignore_errors=True)  # a fresh run: an attack never overwrites one
 res = run_attack(raw, "out/05/attack", dset=dset, cost="itae", budget=budget, starts=starts,
                  popsize=4 if SMALL else 0, log=print)
@@ -444,7 +446,7 @@ from jaxsmc.tuner import reparam as R
 from jaxsmc.workflows.attack_job import nominal_scale
 
 base = default_config()
-base["optim"].update(steps=size(2, 6, 30), val_every=size(2, 3, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
+base["optim"].update(steps=size(2, 4, 30), val_every=size(2, 3, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
 base["scenarios"].update(batch=size(4, 8, 16), val=size(4, 8, 32), test=size(4, 16, 64))
 base["eval"] = {"T": T}
 base["cost"]["chatter_from"] = 0.05 if SMALL else 1.0
@@ -458,13 +460,16 @@ fine["cost"]["chatter_cap"] = 0.95
 fine["robust"] = {"mode": "minmax", "pool": size(2, 4, 32), "every": 3, "attack_steps": 1 if SMALL else 2,
                   "weight": 0.5, "attack_cost": "itae", "select": "attack",
                   "val_starts": size(2, 8, 64), "val_iters": size(1, 1, 4)}
-run_fine = Run(validate(fine), jax.devices(), log=lambda s: None)
-results["minmax-fine"] = train(run_fine, Path("out/05/tune_minmax_fine"), u_start=results["none"])["u"]
+if size(True, False, True):  # its compilations alone take minutes: not at the default size
+    run_fine = Run(validate(fine), jax.devices(), log=lambda s: None)
+    results["minmax-fine"] = train(run_fine, Path("out/05/tune_minmax_fine"), u_start=results["none"])["u"]
+else:
+    print("the gradient min-max fine-tuning runs with JAXSMC_NOTEBOOK_SIZE=full (and in the tests)")
 
 es = copy.deepcopy(fine)
-es["optim"]["steps"] = size(2, 4, 30)   # generations
+es["optim"]["steps"] = size(2, 3, 30)   # generations
 es["scenarios"]["batch"] = size(4, 8, 64)
-es["robust"].update(method="cmaes", pool=size(2, 8, 64), attack_starts=size(2, 16, 128),
+es["robust"].update(method="cmaes", pool=size(2, 8, 64), attack_starts=size(2, 8, 128),
                     attack_steps=1 if SMALL else 4, sigma0=0.2)
 run_es = Run(validate(es), jax.devices(), log=lambda s: None)
 results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"), u_start=results["none"])["u"]""",
@@ -475,8 +480,8 @@ results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"),
 cfg_e = run.cfg(Te)
 ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, size(8, 16, 128))
 rows = []
-for name, u in {"paper": run.u0, "nominal-tuned": results["none"], "min-max fine-tuned": results["minmax-fine"],
-                "CMA-ES min-max": results["minmax-cmaes"]}.items():
+names = {"none": "nominal-tuned", "minmax-fine": "min-max fine-tuned", "minmax-cmaes": "CMA-ES min-max"}
+for name, u in {"paper": run.u0, **{names[k]: u for k, u in results.items()}}.items():
     ho = run.cost_of(u, "test", n, Te)
     ctx.cfg = R.apply(cfg_e, run.params, u)
     worst, _ = A.gradient_attack(ctx, 2 * ctx.starts, seed=7, keep=1)
