@@ -8,6 +8,8 @@ import pytest
 
 import jaxsmc
 from jaxsmc import registry
+from jaxsmc._schema import pos
+from jaxsmc.control.gains import GainSpec
 from jaxsmc.sim.config import ConfigError, gain_specs
 from jaxsmc.tuner import reparam as R
 
@@ -57,6 +59,28 @@ def test_a_plugin_gain_that_clashes_or_is_not_a_gainspec_is_refused():
     Clash.GAINS = {"kappa": 1.0}
     with pytest.raises(registry.PluginError, match="GAINS must map gain names to GainSpec"):
         registry.register_surface(Clash())
+
+
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        (GainSpec(None, (0.1, 10.0), 1.0), r"gain 'kappa': field must be a jaxsmc._schema.Field, got None"),
+        (GainSpec(pos(6), (10.0, 0.1), 1.0), r"gain 'kappa': bounds must be None or \(lo, hi\)"),
+        (GainSpec(pos(6), (0.1, float("inf")), 1.0), r"bounds must be None or \(lo, hi\) with finite"),
+        (GainSpec(pos(6), (0.1, 10.0), -1.0), r"gain 'kappa': default"),
+    ],
+)
+def test_a_malformed_gainspec_is_refused_at_registration(spec, match):
+    class Bad(_NoCall):
+        name = "bad_gainspec"
+        GAINS = {"kappa": spec}
+
+        def __call__(self, *a):
+            return a
+
+    with pytest.raises(registry.PluginError, match=match):
+        registry.register_surface(Bad())
+    assert "bad_gainspec" not in registry.SURFACES
 
 
 def test_a_plant_with_the_wrong_state_size_is_named_at_trace_time():

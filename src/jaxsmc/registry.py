@@ -119,12 +119,41 @@ def register(kind: str, obj, *, replace: bool = False):
     return obj
 
 
+def _malformed(spec) -> str | None:
+    """What is wrong with a :class:`~jaxsmc.control.gains.GainSpec` (None if nothing): its field
+    a schema :class:`~jaxsmc._schema.Field`, its bounds None or ``(lo, hi)`` with finite
+    ``lo < hi``, its default None or a value the field takes."""
+    import math
+
+    from ._schema import ConfigError, Field, check_value
+
+    if not isinstance(spec.field, Field):
+        return f"field must be a jaxsmc._schema.Field, got {spec.field!r}"
+    b = spec.bounds
+    if b is not None:
+        ok = isinstance(b, (tuple, list)) and len(b) == 2
+        ok = ok and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in b
+        )
+        if not ok or not b[0] < b[1]:
+            return f"bounds must be None or (lo, hi) with finite lo < hi, got {b!r}"
+    if spec.default is not None:
+        try:
+            check_value("default", spec.field, spec.default)
+        except ConfigError as err:
+            return str(err)
+    return None
+
+
 def _check_gains(kind, obj):
     from .control.gains import GainSpec
 
     gains = obj.GAINS
     if not isinstance(gains, dict) or not all(isinstance(v, GainSpec) for v in gains.values()):
         raise PluginError(f"{kind} plug-in {obj.name!r}: GAINS must map gain names to GainSpec")
+    for g, spec in gains.items():
+        if (why := _malformed(spec)) is not None:
+            raise PluginError(f"{kind} plug-in {obj.name!r}: gain {g!r}: {why}")
     # every surface's gains sit in one table with the selected law's, so a name must be new; a
     # switching law may share a gain of another law, the same GainSpec (only one law is selected)
     taken = {g: o for t in (SURFACES, SWITCHING) for o in t.values() if o.name != obj.name for g in o.GAINS}
