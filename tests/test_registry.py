@@ -2,14 +2,19 @@
 what is missing, entry points that fail naming their package."""
 
 from pathlib import Path
+from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxsmc
 from jaxsmc import registry
 from jaxsmc._schema import pos
+from jaxsmc.cli import main
 from jaxsmc.control.gains import GainSpec
+from jaxsmc.control.switching import SwitchingLaw
 from jaxsmc.sim.config import ConfigError, gain_specs
 from jaxsmc.tuner import reparam as R
 
@@ -179,3 +184,68 @@ def test_a_bad_plugin_file_is_one_line_exit_2_and_writes_nothing(tmp_path):
         assert proc.returncode == 2, proc.stderr
         assert needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
         assert not out.exists()
+
+
+class _FixedSTState(NamedTuple):
+    v: jax.Array
+
+
+class _FixedST(SwitchingLaw):
+    """Super-twisting with fixed gains: a law without adaptive gains."""
+
+    name = "fixed_st_test"
+    GAINS = {
+        "k1_fst": GainSpec(pos(6), (0.1, 100.0), 5.0, doc="k1"),
+        "k2_fst": GainSpec(pos(6), (0.1, 100.0), 2.0, doc="k2"),
+    }
+
+    @staticmethod
+    def init(gains):
+        return _FixedSTState(v=jnp.zeros_like(gains.k1_fst))
+
+    @staticmethod
+    def output(S, st, gains, ops):
+        return -gains.k1_fst * ops.sig(S, 0.5) + st.v
+
+    @staticmethod
+    def deriv(S, st, gains, ops):
+        return _FixedSTState(v=-gains.k2_fst * ops.sign(S))
+
+
+def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
+    registry.register_switching(_FixedST(), replace=True)
+    try:
+        raw = jaxsmc.load("paper", overrides=["controller.switching=fixed_st_test", "sim.T=0.5"])
+        res = jaxsmc.simulate(jaxsmc.build(raw, np.float64))
+        assert res.traj.zeta1 is None and "zeta1" not in res.traj.signals
+        assert np.all(np.asarray(res.metrics.zeta1_end) == 0.0)
+        assert np.all(np.isfinite(np.asarray(res.traj.x)))
+        out = tmp_path / "sim"
+        assert (
+            main(
+                [
+                    "simulate",
+                    "--set",
+                    "controller.switching=fixed_st_test",
+                    "--set",
+                    "sim.T=0.5",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
+        assert "zeta1" not in np.load(out / "trajectory.npz").files
+    finally:
+        registry.SWITCHING.pop("fixed_st_test", None)
+
+
+def test_a_law_without_the_optional_attributes_is_named():
+    class Bare:
+        name = "bare_law"
+        GAINS = {}
+        init = output = deriv = staticmethod(lambda *a: None)
+
+    with pytest.raises(registry.PluginError, match=r"lacks ADAPTIVE .*SwitchingLaw has the defaults"):
+        registry.register_switching(Bare())
+    assert "bare_law" not in registry.SWITCHING

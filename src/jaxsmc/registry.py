@@ -51,7 +51,7 @@ _TABLES = {
 
 REQUIRED: dict[str, tuple[str, ...]] = {
     "surface": ("name", "GAINS", "init", "__call__"),
-    "switching": ("name", "GAINS", "init", "output", "deriv"),
+    "switching": ("name", "GAINS", "ADAPTIVE", "init", "output", "deriv"),
     "controller": (
         "name",
         "logged",
@@ -98,9 +98,10 @@ def register(kind: str, obj, *, replace: bool = False):
         raise PluginError(f"unknown plug-in kind {kind!r}; kinds: {', '.join(_TABLES)}")
     missing = [a for a in REQUIRED[kind] if not hasattr(obj, a)]
     if missing:
+        base = " (jaxsmc.control.switching.SwitchingLaw has the defaults)" if kind == "switching" else ""
         raise PluginError(
             f"{kind} plug-in {_label(obj)!r} lacks {', '.join(missing)} "
-            f"(a {kind} needs {', '.join(REQUIRED[kind])})"
+            f"(a {kind} needs {', '.join(REQUIRED[kind])}){base}"
         )
     name = obj.name
     if not isinstance(name, str) or not name.isidentifier():

@@ -67,6 +67,7 @@ from .base import (
     groups,
     limit_force,
     limits_of,
+    no_adaptive_gains,
     nominal_plant,
     position_feedforward,
     reference,
@@ -106,11 +107,6 @@ class ControllerState(NamedTuple):
     filt_angle: jax.Array
     filt_rate: jax.Array
 
-    @property
-    def zeta1(self) -> jax.Array:
-        """Adaptive gains of the six channels, ``(6,)``."""
-        return cat(self.st_p.zeta1, self.st_a.zeta1)
-
 
 @dataclasses.dataclass(frozen=True)
 class SlidingMode:
@@ -129,7 +125,6 @@ class SlidingMode:
     tilt_yaw: str = "reference"
 
     name = "smc"
-    logged = ("e", "S", "zeta1")
     fields = {
         "surface": Field("str"),
         "switching": Field("str"),
@@ -190,9 +185,16 @@ class SlidingMode:
             cfg.gains, nominal_plant(cfg), cfg.wn, limits_of(cfg, self.tilt_max, self.limits)
         )
 
-    @staticmethod
-    def adaptive_gains(cs: ControllerState) -> jax.Array:
-        return cs.zeta1
+    @property
+    def logged(self) -> tuple[str, ...]:
+        """The logged signals: errors, surfaces and, for an adaptive law, ζ1."""
+        return ("e", "S", "zeta1") if self._sw.ADAPTIVE else ("e", "S")
+
+    def adaptive_gains(self, cs: ControllerState) -> jax.Array:
+        """ζ1 of the six channels ``(6, *batch)``; zeros for a law without adaptive gains."""
+        if not self._sw.ADAPTIVE:
+            return no_adaptive_gains(cs.filt_angle)
+        return cat(cs.st_p.zeta1, cs.st_a.zeta1)
 
     # --- the laws ------------------------------------------------------------------------------
     @property
@@ -275,7 +277,9 @@ class SlidingMode:
             filt_angle=cs.filt_angle + dt * cs.filt_rate,
             filt_rate=cs.filt_rate + dt * filt_acc,
         )
-        signals = dict(e=cat(e_p, e_a), de=cat(de_p, de_a), S=cat(S_p, S_a), zeta1=cs.zeta1, att_cmd=cmd)
+        signals = dict(e=cat(e_p, e_a), de=cat(de_p, de_a), S=cat(S_p, S_a), att_cmd=cmd)
+        if self._sw.ADAPTIVE:
+            signals["zeta1"] = self.adaptive_gains(cs)
         if prepared is not None:  # the actuator's command, prepared once (base.Limits.prepare)
             signals["actuator_cmd"] = prepared
         return U, nxt, signals

@@ -32,10 +32,30 @@ class STState(NamedTuple):
     zeta1: jax.Array
 
 
-class AdaptiveSuperTwisting:
+class SwitchingLaw:
+    """The interface of a switching law, and the defaults of what is optional.
+
+    A law has a ``name``, a table ``GAINS`` of :class:`~jaxsmc.control.gains.GainSpec` and three
+    pure functions of one group of three channels: ``init(gains) -> st`` its memory (a pytree),
+    ``output(S, st, gains, ops) -> u_sw`` ``(3, *batch)`` (an acceleration) and
+    ``deriv(S, st, gains, ops) -> dst`` the time derivative of its memory. Optional:
+
+    * ``ADAPTIVE`` (default False): its memory has an adaptive gain ``st.zeta1`` ``(3, *batch)``,
+      which the cascade logs and the metrics report (``zeta1_end``; zeros for a law without).
+
+    Register one with :func:`jaxsmc.registry.register_switching`; subclassing gives the defaults.
+    """
+
+    name: str
+    GAINS: dict = {}
+    ADAPTIVE = False
+
+
+class AdaptiveSuperTwisting(SwitchingLaw):
     """Pure functions ``init``, ``output`` and ``deriv`` of the adaptive super-twisting law."""
 
     name = "adaptive_st"
+    ADAPTIVE = True
     GAINS = {
         "eps": GainSpec(pos(6), (0.1, 300.0), doc=r"\varepsilon, eqs. (13)-(14)"),
         "vartheta": GainSpec(pos(6), None, doc=r"\vartheta, eqs. (13)-(14)"),
