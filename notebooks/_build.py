@@ -151,6 +151,7 @@ from jaxsmc.batch import scenarios as S
 from jaxsmc.tuner import reparam as R
 from jaxsmc.control import surrogates
 from jaxsmc.tuner import tuning as TU
+from jaxsmc.sim.adjoint import Checkpointed
 T_train = 1.0 if SMALL else 3.0
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T_train}"])
 cfg = jaxsmc.build(raw)
@@ -161,7 +162,7 @@ train = S.sample(S.split_key(0, "train"), spec, 16)
 ste = dataclasses.replace(cfg, ops=surrogates.make("ste"))
 
 def metrics(c, sc):
-    return jaxsmc.rollout(S.apply(c, sc), store=False, checkpoint=0).metrics
+    return jaxsmc.rollout(S.apply(c, sc), store=False, adjoint=Checkpointed()).metrics
 
 m0 = metrics(cfg, train)          # exact controller, paper gains: the normalisers
 P0 = jnp.mean(jnp.sum(m0.ise[:3], 0)); C0 = jnp.mean(jnp.sum(m0.tv_rate, 0))

@@ -32,6 +32,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from ..sim.adjoint import checkpointed
 from ..sim.config import Config, ConfigError
 from ..sim.metrics import Metrics
 from ..sim.rollout import init_carry, rollout, vary_like
@@ -303,7 +304,9 @@ def make_value_and_grad(
         raise ValueError(f"wrt: not config fields: {', '.join(bad)}")
 
     def per_tile(c, s, args):
-        out = cost(rollout((apply or S.apply)(c, s), store=False, checkpoint=checkpoint).metrics, *args)
+        out = cost(
+            rollout((apply or S.apply)(c, s), store=False, adjoint=checkpointed(checkpoint)).metrics, *args
+        )
         total, terms = out if has_aux else (out, {})
         return jnp.sum(total), {k: jnp.sum(v) for k, v in terms.items()}
 

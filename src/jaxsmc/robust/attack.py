@@ -35,6 +35,7 @@ from jax.sharding import PartitionSpec as P
 from .._schema import ConfigError
 from ..batch import evaluate as E
 from ..control import surrogates
+from ..sim.adjoint import checkpointed
 from ..sim.config import Config
 from ..sim.rollout import rollout, vary_like
 from . import costs as C
@@ -86,7 +87,9 @@ def make_cost_and_grad(
 
     def per_tile(c, q, scale):
         def f(fl):
-            m = rollout(Z.apply(dset, c, q.with_floats(fl)), store=False, checkpoint=checkpoint).metrics
+            m = rollout(
+                Z.apply(dset, c, q.with_floats(fl)), store=False, adjoint=checkpointed(checkpoint)
+            ).metrics
             v = cost(m, scale)
             return jnp.sum(v), v
 

@@ -1,5 +1,6 @@
 r"""How a rollout is differentiated: an object passed to :func:`jaxsmc.sim.rollout.rollout`, as
-diffrax's ``adjoint=``. It changes no value, only what a derivative of the rollout costs.
+diffrax's ``adjoint=``, which runs the rollout's loop (:meth:`Direct.scan`). It changes no value,
+only what a derivative of the rollout costs.
 
 * :class:`Direct` (the default): the scan as it is; reverse mode stores every step's
   intermediates (memory grows as the horizon :math:`n`).
@@ -21,6 +22,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
+import jax.numpy as jnp
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Direct:
@@ -38,6 +42,20 @@ class Direct:
         """The actuator this adjoint differentiates: its ``with_hand_vjp(on)`` variant, where it
         has one (on or off as ``hand_vjp``)."""
         return act.with_hand_vjp(self.hand_vjp) if hasattr(act, "with_hand_vjp") else act
+
+    def scan(self, step, carry, n: int, *, store: bool, decimate: int):
+        """The rollout's loop: ``step(carry, k) -> (carry, log)`` over the samples ``k = 0 .. n-1``
+        in one ``lax.scan``, logging every ``decimate``-th sample (the others advance the carry in
+        a ``fori_loop``). Returns the final carry and the stacked logs (None unless ``store``)."""
+        ks = jnp.arange(0, n, decimate, dtype=jnp.int32)
+
+        def body(c, k0):
+            c, log = step(c, k0)
+            if decimate > 1:
+                c = jax.lax.fori_loop(1, decimate, lambda i, cc: step(cc, k0 + i)[0], c)
+            return c, (log if store else None)
+
+        return jax.lax.scan(body, carry, ks)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -59,12 +77,32 @@ class Checkpointed(Direct):
             raise ValueError(f"checkpoint segment {L} must divide n_steps={n}")
         return L
 
+    def scan(self, step, carry, n: int, *, store: bool, decimate: int):
+        """The rollout's loop by segments of :meth:`length` samples, each a ``lax.scan`` under
+        ``jax.checkpoint``, in an outer ``lax.scan``; metrics only (no logs)."""
+        if store:
+            raise ValueError("checkpointing applies to metrics-only rollouts (store=False)")
+        L = self.length(n)
+        inner = lambda c, k: (step(c, k)[0], None)  # noqa: E731
+
+        @jax.checkpoint
+        def segment(c, k0):
+            return jax.lax.scan(inner, c, k0 + jnp.arange(L, dtype=jnp.int32))[0], None
+
+        return jax.lax.scan(segment, carry, jnp.arange(0, n, L, dtype=jnp.int32))
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class ForwardMode(Direct):
     """For forward-mode derivatives: plain functions only (no custom VJPs)."""
 
     hand_vjp: bool = False
+
+
+def checkpointed(segment: int | None):
+    """:class:`Checkpointed` with ``segment`` (0: the default length), or :class:`Direct` for None:
+    the adjoint of the ``checkpoint=`` option of the batch functions."""
+    return Direct() if segment is None else Checkpointed(segment=segment)
 
 
 def segment_length(n: int) -> int:

@@ -48,7 +48,7 @@ from .._xla.tactics import cotangent_once, keep, vary_like
 from ..dynamics.plant import hook as plant_hook
 from ..dynamics.plant import tracked_rows
 from . import metrics as M
-from .adjoint import Checkpointed, Direct, segment_length
+from .adjoint import Direct, segment_length
 from .config import Config
 from .integrators import INTEGRATORS
 
@@ -354,10 +354,9 @@ def _finalize(cfg: Config, final: Carry) -> M.Metrics:
     )
 
 
-def rollout(
-    cfg: Config, *, store: bool = True, decimate: int = 1, adjoint=None, checkpoint: int | None = None
-) -> Result:
-    """Simulate ``cfg`` over ``cfg.sim.n_steps`` samples in one ``lax.scan``.
+def rollout(cfg: Config, *, store: bool = True, decimate: int = 1, adjoint=None) -> Result:
+    """Simulate ``cfg`` over ``cfg.sim.n_steps`` samples: the step of :func:`make_step`, looped
+    by the adjoint (:meth:`~jaxsmc.sim.adjoint.Direct.scan`).
 
     Args:
         cfg: the configuration (a pytree; its ``sim`` and stage objects are static).
@@ -366,44 +365,17 @@ def rollout(
         adjoint: how the rollout is differentiated (:mod:`jaxsmc.sim.adjoint`; default
             :class:`~jaxsmc.sim.adjoint.Direct`). :class:`~jaxsmc.sim.adjoint.Checkpointed`
             runs the scan over checkpointed segments (metrics-only rollouts): memory grows as
-            √n instead of n, for one more forward pass. (Checkpointing each step as well took a
-            third forward pass and was slower; docs/performance.md.)
-        checkpoint: the flat layout's spelling of ``adjoint=Checkpointed(checkpoint)``.
+            √n instead of n, for one more forward pass.
     """
     n = cfg.sim.n_steps
     if decimate < 1 or n % decimate:
         raise ValueError(f"decimate={decimate} must be a positive divisor of n_steps={n}")
-    if checkpoint is not None:
-        if adjoint is not None:
-            raise ValueError("give adjoint= or checkpoint=, not both")
-        adjoint = Checkpointed(segment=checkpoint)
     adjoint = Direct() if adjoint is None else adjoint
     step = make_step(cfg, store, adjoint)
-    carry = init_carry(cfg)
-    if isinstance(adjoint, Checkpointed):
-        if store:
-            raise ValueError("checkpointing applies to metrics-only rollouts (store=False)")
-        L = adjoint.length(n)
-        inner = lambda c, k: (step(c, k)[0], None)  # noqa: E731
-
-        @jax.checkpoint
-        def segment(c, k0):
-            return jax.lax.scan(inner, c, k0 + jnp.arange(L, dtype=jnp.int32))[0], None
-
-        final, _ = jax.lax.scan(segment, carry, jnp.arange(0, n, L, dtype=jnp.int32))
-        return Result(None, _finalize(cfg, final), final)
-    ks = jnp.arange(0, n, decimate, dtype=jnp.int32)
-
-    def body(c, k0):
-        c, log = step(c, k0)
-        if decimate > 1:
-            c = jax.lax.fori_loop(1, decimate, lambda i, cc: step(cc, k0 + i)[0], c)
-        return c, (log if store else None)
-
-    final, logs = jax.lax.scan(body, carry, ks)
+    final, logs = adjoint.scan(step, init_carry(cfg), n, store=store, decimate=decimate)
     traj = Trajectory(*logs) if store else None
     return Result(traj, _finalize(cfg, final), final)
 
 
-simulate = jax.jit(rollout, static_argnames=("store", "decimate", "adjoint", "checkpoint"))
+simulate = jax.jit(rollout, static_argnames=("store", "decimate", "adjoint"))
 """``jax.jit`` of :func:`rollout`; recompiles only when the static parts of the config change."""
