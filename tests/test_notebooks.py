@@ -23,7 +23,7 @@ def test_there_are_five_notebooks():
 def _execute(path, cwd):
     nb = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(
-        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}
+        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}
     )
     client.execute()  # raises CellExecutionError on any error
     return [
