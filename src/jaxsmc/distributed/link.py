@@ -31,11 +31,12 @@ WAIT = 5.0
 _peers: list[socket.socket] = []  # on process 0: one link per other process
 
 
-def listen() -> socket.socket:
-    """Process 0: a listening socket on a free port for the others' links."""
+def listen(port: int = 0) -> socket.socket:
+    """Process 0: a listening socket on every address (IPv4 and IPv6 where the host has both), on
+    ``port`` (0: a free port, for the others' links; the rendezvous listens on the coordinator's)."""
     if socket.has_dualstack_ipv6():
-        return socket.create_server(("", 0), family=socket.AF_INET6, dualstack_ipv6=True)
-    return socket.create_server(("", 0))
+        return socket.create_server(("", port), family=socket.AF_INET6, dualstack_ipv6=True)
+    return socket.create_server(("", port))
 
 
 def accept(server: socket.socket, n: int, deadline: float) -> list[socket.socket]:

@@ -65,10 +65,7 @@ def _serve(c: Cluster, deadline: float) -> None:
     """Process 0: wait for the others' hellos and answer them."""
     port = c.host_port[1]
     try:
-        if socket.has_dualstack_ipv6():
-            server = socket.create_server(("", port), family=socket.AF_INET6, dualstack_ipv6=True)
-        else:
-            server = socket.create_server(("", port))
+        server = link.listen(port)
     except OSError as err:
         raise DistributedError(f"process 0 cannot listen on port {port} ({err.strerror})") from None
     seen: dict[int, socket.socket] = {}
