@@ -261,11 +261,12 @@ os.makedirs("out/04")""",
             """%%writefile out/04/fast_tsmc.py
 from jaxsmc import registry
 from jaxsmc._schema import pos
+from jaxsmc.contracts import Surface
 from jaxsmc.control.gains import GainSpec
 from jaxsmc.control.surfaces import TSMC
 
 
-class FastTSMC:
+class FastTSMC(Surface):
     name = "fast_tsmc"
     GAINS = {"alpha": GainSpec(pos(6), bounds=(0.1, 100.0), default=1.0,
                                doc="alpha, the linear part of the fast terminal surface")}

@@ -8,6 +8,7 @@ import numpy as np
 
 import jaxsmc
 from jaxsmc import registry
+from jaxsmc.contracts import Actuator
 from jaxsmc.dynamics.actuators import Ideal
 
 
@@ -21,7 +22,7 @@ def test_ideal_returns_the_command_and_keeps_no_memory():
 
 
 @dataclasses.dataclass(frozen=True)
-class _Halved:
+class _Halved(Actuator):
     """Not the identity: the plant gets half the command."""
 
     name = "halved"

@@ -35,7 +35,7 @@ def test_hover_is_held_exactly():
     ctrl = cfg.controller
     params = ctrl.params(cfg)
     cs = ctrl.init(cfg.x0, 0.0, cfg.reference, params)
-    U, nxt, sig = ctrl.step(cs, cfg.x0, 0.0, cfg.reference, params, cfg.sim.dt)
+    U, nxt, sig, _ = ctrl.step(cs, cfg.x0, 0.0, cfg.reference, params, cfg.sim.dt)
     mg = float(cfg.plant.m * cfg.plant.g)
     np.testing.assert_array_equal(np.asarray(U), [mg, 0.0, 0.0, 0.0])
     np.testing.assert_array_equal(np.asarray(sig["e"]), np.zeros(6))

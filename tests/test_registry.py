@@ -13,8 +13,8 @@ import jaxsmc
 from jaxsmc import registry
 from jaxsmc._schema import pos
 from jaxsmc.cli import main
+from jaxsmc.contracts import Plant, Surface, SwitchingLaw
 from jaxsmc.control.gains import GainSpec
-from jaxsmc.control.switching import SwitchingLaw
 from jaxsmc.sim.config import ConfigError, gain_specs
 from jaxsmc.tuner import reparam as R
 
@@ -37,7 +37,7 @@ def test_a_plugin_surface_brings_its_gain_into_schema_rollout_and_tuner():
     assert [(p.name, p.lo, p.hi, p.kind) for p in params][0] == ("alpha", 0.5, 10.0, "log")
 
 
-class _NoCall:
+class _NoCall(Surface):
     name = "broken"
     GAINS = {}
 
@@ -94,7 +94,7 @@ def test_a_plant_with_the_wrong_state_size_is_named_at_trace_time():
     from jaxsmc.dynamics.plant import Quadrotor
 
     @dataclasses.dataclass(frozen=True)
-    class Short:
+    class Short(Plant):
         name = "short"
         state_names, input_names, tracked = Quadrotor.state_names, Quadrotor.input_names, Quadrotor.tracked
         observe = staticmethod(Quadrotor.observe)
@@ -168,7 +168,8 @@ def test_a_bad_plugin_file_is_one_line_exit_2_and_writes_nothing(tmp_path):
 
     bad = tmp_path / "bad.py"
     bad.write_text(
-        "from jaxsmc import registry\n\nclass S:\n    name = 'half'\n    GAINS = {}\n"
+        "from jaxsmc import registry\nfrom jaxsmc.contracts import Surface\n\n"
+        "class S(Surface):\n    name = 'half'\n    GAINS = {}\n"
         "    def init(self, e, de, g):\n        return ()\n\nregistry.register_surface(S())\n"
     )
     for plugin, needle in (
@@ -240,12 +241,33 @@ def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
         registry.SWITCHING.pop("fixed_st_test", None)
 
 
-def test_a_law_without_the_optional_attributes_is_named():
+def test_a_plugin_that_does_not_derive_from_its_contract_is_named():
     class Bare:
         name = "bare_law"
         GAINS = {}
         init = output = deriv = staticmethod(lambda *a: None)
 
-    with pytest.raises(registry.PluginError, match=r"lacks ADAPTIVE .*SwitchingLaw has the defaults"):
+    with pytest.raises(
+        registry.PluginError,
+        match=r"switching plug-in 'bare_law' \(Bare\) must derive from jaxsmc.contracts.SwitchingLaw",
+    ):
         registry.register_switching(Bare())
     assert "bare_law" not in registry.SWITCHING
+
+
+@pytest.mark.parametrize(
+    "kind,base,members,lacks",
+    [
+        (
+            "switching",
+            SwitchingLaw,
+            {"name": "half_law", "init": staticmethod(lambda g: ())},
+            "output, deriv",
+        ),
+        ("plant", Plant, {"state_names": ("x",), "input_names": ("u",)}, "name, tracked, rhs, observe"),
+    ],
+)
+def test_a_plugin_missing_required_members_names_them_all(kind, base, members, lacks):
+    cls = type("P", (base,), members)
+    with pytest.raises(registry.PluginError, match=rf"{kind} plug-in .* lacks {lacks} \("):
+        registry.register(kind, cls())

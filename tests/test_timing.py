@@ -58,7 +58,7 @@ def test_a_delayed_controller_sees_the_state_of_k_samples_ago():
     for k in (1, 2, 3, 10, 150):
         cs = jax.tree.map(lambda a, k=k: a[k], tr.ctrl)
         seen = jnp.asarray(x[max(k - 3, 0)])
-        u, _, _ = ctrl.step(cs, seen, jnp.asarray(tr.t[k]), cfg.reference, params, cfg.sim.dt, cfg.ops)
+        u = ctrl.step(cs, seen, jnp.asarray(tr.t[k]), cfg.reference, params, cfg.sim.dt, cfg.ops).u
         np.testing.assert_allclose(np.asarray(u), np.asarray(tr.U[k]), rtol=1e-12, atol=1e-12)
     r = np.asarray([np.asarray(jaxsmc.control.references.at(cfg.reference, jnp.asarray(t))[0]) for t in tr.t])
     np.testing.assert_allclose(np.asarray(tr.e)[:, :3], x[:, [0, 2, 4]] - r[:, :3], atol=1e-12)

@@ -87,8 +87,8 @@ def _hover_thrust_cost(mode, x0):
     def U(gains):
         p = dataclasses.replace(cfg.controller_params(), gains=gains)
         cs = ctrl.init(cfg.x0, 0.0, cfg.reference, p)
-        _, cs, _ = ctrl.step(cs, cfg.x0, 0.0, cfg.reference, p, 1e-3)
-        return jnp.sum(ctrl.step(cs, cfg.x0, 1e-3, cfg.reference, p, 1e-3)[0] ** 2)
+        cs = ctrl.step(cs, cfg.x0, 0.0, cfg.reference, p, 1e-3).state
+        return jnp.sum(ctrl.step(cs, cfg.x0, 1e-3, cfg.reference, p, 1e-3).u ** 2)
 
     return cfg.gains, U
 

@@ -1,7 +1,7 @@
 """jaxsmc: a differentiable, batched JAX simulator of a quadrotor under adaptive super-twisting
 sliding-mode control (ASTITSMC and its linear and terminal variants), built for gain tuning.
 
-The subpackages: :mod:`jaxsmc.dynamics` (plants, actuators, disturbances, noise),
+The stage contracts: :mod:`jaxsmc.contracts`. The subpackages: :mod:`jaxsmc.dynamics` (plants, actuators, disturbances, noise),
 :mod:`jaxsmc.control` (references, gains, surfaces, switching laws, controllers), :mod:`jaxsmc.sim`
 (config, integrators, rollout, metrics), :mod:`jaxsmc.batch` (scenarios, evaluation, benchmarks),
 :mod:`jaxsmc.tuner` (gain tuning), :mod:`jaxsmc.robust` (worst-case search), :mod:`jaxsmc.airframe`,
@@ -9,7 +9,7 @@ The subpackages: :mod:`jaxsmc.dynamics` (plants, actuators, disturbances, noise)
 Here: the subpackages and the few names a session starts with.
 """
 
-from . import batch, control, dynamics, sim, tuner, workflows
+from . import batch, contracts, control, dynamics, sim, tuner, workflows
 from ._version import __version__
 from .control import Cascade, ControllerParams, ControllerState, Gains
 from .dynamics import PlantParams
@@ -41,6 +41,7 @@ __all__ = [
     "__version__",
     "batch",
     "build",
+    "contracts",
     "control",
     "dynamics",
     "load",

@@ -1,8 +1,9 @@
 """The registries of plug-in stages: sliding surfaces, switching laws, controllers, plants and
 actuators, each filled by one registration call.
 
-A plug-in is an object (an instance, usually of a small frozen dataclass) that has the methods and
-attributes of its kind (:data:`REQUIRED`); registering checks them and names what is missing. The
+A plug-in is an instance (usually of a small frozen dataclass) of a class that derives from the
+contract of its kind (:data:`BASES`, :mod:`jaxsmc.contracts`) and defines what that contract
+requires; registering checks both and names what is missing. The
 built-in stages register themselves when their module is imported; plug-ins of installed packages
 are found through the entry-point groups ``jaxsmc.surfaces``, ``jaxsmc.switching``,
 ``jaxsmc.controllers``, ``jaxsmc.plants`` and ``jaxsmc.actuators`` (:func:`load_entry_points`: each
@@ -12,10 +13,11 @@ entry point names a module, or a callable that registers), and a file of Python 
 Example, a surface with a gain of its own (``docs/architecture.md`` has the whole file)::
 
     from jaxsmc import registry
+    from jaxsmc.contracts import Surface
     from jaxsmc.control.gains import GainSpec
     from jaxsmc._schema import pos
 
-    class Quadratic:
+    class Quadratic(Surface):
         name = "quadratic"
         GAINS = {"kappa": GainSpec(pos(6), bounds=(0.1, 100.0), default=1.0, doc="slope")}
         def init(self, e, de, gains): return ()
@@ -33,6 +35,7 @@ import types
 from importlib import metadata
 from pathlib import Path
 
+from . import contracts
 from ._schema import ConfigError
 
 SURFACES: dict = {}
@@ -49,25 +52,17 @@ _TABLES = {
     "actuator": ACTUATORS,
 }
 
-REQUIRED: dict[str, tuple[str, ...]] = {
-    "surface": ("name", "GAINS", "init", "__call__"),
-    "switching": ("name", "GAINS", "ADAPTIVE", "init", "output", "deriv"),
-    "controller": (
-        "name",
-        "logged",
-        "fields",
-        "gain_specs",
-        "from_config",
-        "params",
-        "init",
-        "step",
-        "adaptive_gains",
-    ),
-    "plant": ("name", "state_names", "input_names", "tracked", "rhs", "observe"),
-    "actuator": ("name", "init", "step"),
+BASES: dict[str, type] = {
+    "surface": contracts.Surface,
+    "switching": contracts.SwitchingLaw,
+    "controller": contracts.Controller,
+    "plant": contracts.Plant,
+    "actuator": contracts.Actuator,
 }
-"""What each kind of plug-in must have (attributes and methods); ``docs/architecture.md``
-describes each."""
+"""The contract (:mod:`jaxsmc.contracts`) each kind of plug-in derives from."""
+
+REQUIRED: dict[str, tuple[str, ...]] = {kind: base.REQUIRED for kind, base in BASES.items()}
+"""What each kind of plug-in must define itself (the rest has its base class's defaults)."""
 
 ENTRY_POINT_GROUPS = {
     "surface": "jaxsmc.surfaces",
@@ -83,7 +78,8 @@ class PluginError(ConfigError):
 
 
 def _label(obj) -> str:
-    return getattr(obj, "name", None) or type(obj).__name__
+    name = inspect.getattr_static(obj, "name", None)
+    return name if isinstance(name, str) else type(obj).__name__
 
 
 def register(kind: str, obj, *, replace: bool = False):
@@ -96,12 +92,17 @@ def register(kind: str, obj, *, replace: bool = False):
     """
     if kind not in _TABLES:
         raise PluginError(f"unknown plug-in kind {kind!r}; kinds: {', '.join(_TABLES)}")
-    missing = [a for a in REQUIRED[kind] if not hasattr(obj, a)]
+    base = BASES[kind]
+    if not isinstance(obj, base):
+        raise PluginError(
+            f"{kind} plug-in {_label(obj)!r} ({type(obj).__name__}) must derive from "
+            f"jaxsmc.contracts.{base.__name__}"
+        )
+    missing = contracts.missing(obj, base)
     if missing:
-        base = " (jaxsmc.control.switching.SwitchingLaw has the defaults)" if kind == "switching" else ""
         raise PluginError(
             f"{kind} plug-in {_label(obj)!r} lacks {', '.join(missing)} "
-            f"(a {kind} needs {', '.join(REQUIRED[kind])}){base}"
+            f"(a {kind} defines {', '.join(base.REQUIRED)}; jaxsmc.contracts.{base.__name__})"
         )
     name = obj.name
     if not isinstance(name, str) or not name.isidentifier():

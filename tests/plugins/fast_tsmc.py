@@ -3,11 +3,12 @@ terminal surface S = ė + α e + β sig(e)^λ, with the new gain α (``alpha``).
 
 from jaxsmc import registry
 from jaxsmc._schema import pos
+from jaxsmc.contracts import Surface
 from jaxsmc.control.gains import GainSpec
 from jaxsmc.control.surfaces import TSMC
 
 
-class FastTSMC:
+class FastTSMC(Surface):
     name = "fast_tsmc"
     GAINS = {
         "alpha": GainSpec(

@@ -1,27 +1,6 @@
-r"""The controller stage: its interface, and the pieces every quadrotor cascade shares.
-
-A controller is a static object (a frozen dataclass: hashable, so ``jit`` treats it as part of the
-program) with pure functions, in the ``init`` / ``step`` style of brax and MJX::
-
-    params = ctrl.params(cfg)                      # pytree: gains, nominal model, ...
-    cs = ctrl.init(y0, t0, ref, params, ops)       # controller memory, a pytree
-    u, cs, signals = ctrl.step(cs, y, t, ref, params, dt, ops)
-
-``y`` is what the controller sees of the plant (``plant.observe`` plus measurement noise),
-``u`` the command handed to the actuator, ``signals`` a dict of named arrays ``(n, *batch)``: at
-least ``"e"``, the tracking errors of the six channels :math:`(x, y, z, \phi, \theta, \psi)` that
-the metrics read; sliding-mode controllers add ``"S"`` and ``"zeta1"``. The names in
-``ctrl.logged`` are kept in a stored trajectory. A controller that has already prepared its
-command for the actuator (a saturation-aware one, to see the realised input:
-:meth:`Limits.prepare`) returns it as ``"actuator_cmd"`` (the actuator's command pytree, not an
-array; it must be what ``Limits.prepare`` made of the returned ``u``); the rollout then does not
-prepare it again. ``adaptive_gains(cs)`` returns the adaptive gains
-``(6, *batch)`` the metrics report at the end of a rollout (zeros for a controller without any).
-
-Configuration: ``fields`` (the ``[controller]`` keys besides ``kind``, a dict of
-:class:`~jaxsmc._schema.Field`) with ``field_defaults``; ``gain_specs(section)`` the gain table
-of ``[gains]`` for a validated ``[controller]`` section; ``from_config(section)`` the instance.
-Register a new family with :func:`jaxsmc.registry.register_controller`.
+r"""The pieces every quadrotor cascade shares (the controller contract itself is
+:class:`jaxsmc.contracts.Controller`): references per channel group, eq. (3)'s attitude command,
+the nominal feed-forward, and the tilt and thrust limits of a saturation-aware controller.
 """
 
 from __future__ import annotations
@@ -93,11 +72,6 @@ def position_feedforward(ddr_p, vel, p):
     return ddr_p + gravity + jnp.split(p.c, [3])[0] * vel
 
 
-def no_adaptive_gains(batch_like: jax.Array) -> jax.Array:
-    """Zeros ``(6, *batch)``: what a controller without adaptive gains reports."""
-    return jnp.zeros((6,) + batch_like.shape[1:], batch_like.dtype)
-
-
 # --- limits of a real airframe (saturation-aware control) ---------------------------------------
 
 TILT_YAW = ("reference", "measured")
@@ -138,14 +112,12 @@ class Limits:
         return self.actuator.realize(U, self.act_params, ops)
 
     def prepare(self, U, ops):
-        """``(cmd, U_bar)``: what the actuator makes of ``U`` (its ``prepare``; None for an
-        actuator without one) and the input ``U`` settles to, from one allocation where the
-        actuator offers ``prepare_realized``. A controller returns ``cmd`` as
-        ``signals["actuator_cmd"]``, and the rollout hands it to the actuator as it is."""
-        both = getattr(self.actuator, "prepare_realized", None)
-        if both is not None:
-            return both(U, self.act_params, ops)
-        return None, self.realize(U, ops)
+        """``(cmd, U_bar)``: what the actuator makes of ``U`` (its ``prepare``) and the input
+        ``U`` settles to, from one allocation where the actuator shares one
+        (``prepare_realized``). A controller returns ``cmd`` as the ``actuator_cmd`` of its
+        :class:`~jaxsmc.contracts.ControlOutput`, and the rollout hands it to the actuator as it
+        is."""
+        return self.actuator.prepare_realized(U, self.act_params, ops)
 
 
 def limits_of(cfg, tilt_max_deg: float, enabled: bool):
@@ -158,7 +130,7 @@ def limits_of(cfg, tilt_max_deg: float, enabled: bool):
     dtype = cfg.x0.dtype
     act = cfg.actuator
     ap = cfg.actuator_params if cfg.nominal_actuator is None else cfg.nominal_actuator
-    lo, hi = act.thrust_range(ap) if hasattr(act, "thrust_range") else (0.0, np.inf)
+    lo, hi = act.thrust_range(ap)
     as_arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     return Limits(as_arr(np.radians(tilt_max_deg)), as_arr(lo), as_arr(hi), act, ap)
 

@@ -2,7 +2,7 @@ r"""A cascaded PID controller, as in the PX4 and Crazyflie flight stacks: contro
 
 Two cascades of a proportional outer loop around a PID inner loop, one on the translation and one
 on the rotation; eq. (3) (:func:`jaxsmc.control.base.attitude_command`) joins them. Interface:
-:mod:`jaxsmc.control.base`; configured by ``[controller] kind = "pid"`` and the ``[gains]`` table
+:class:`jaxsmc.contracts.Controller`; configured by ``[controller] kind = "pid"`` and the ``[gains]`` table
 :data:`GAINS` (the preset ``pid`` holds the defaults).
 
 Shapes: every per-channel array is ``(n, *batch)`` with the batch axes trailing, as in
@@ -74,6 +74,7 @@ import jax.numpy as jnp
 from .. import registry
 from .._pytree import pytree_dataclass
 from .._schema import nonneg, pos
+from ..contracts import Controller, ControlOutput
 from ..dynamics.quadrotor import PlantParams, coupling
 from .base import (
     LIMIT_DEFAULTS,
@@ -85,7 +86,6 @@ from .base import (
     groups,
     limit_force,
     limits_of,
-    no_adaptive_gains,
     nominal_plant,
     position_feedforward,
     reference,
@@ -170,7 +170,7 @@ def _inner(err, integ, w, g: Gains, dt):
 
 
 @dataclasses.dataclass(frozen=True)
-class CascadedPID:
+class CascadedPID(Controller):
     """Cascaded PID: P on position → velocity PID → eq. (3) → P on attitude → rate PID. With
     ``limits``, the force command passes :func:`jaxsmc.control.base.limit_force` (tilt limit,
     thrust range, vertical first) before eq. (3), as in PX4."""
@@ -198,10 +198,6 @@ class CascadedPID:
 
     def params(self, cfg) -> PIDParams:
         return PIDParams(cfg.gains, nominal_plant(cfg), limits_of(cfg, self.tilt_max, self.limits))
-
-    @staticmethod
-    def adaptive_gains(cs: PIDState) -> jax.Array:
-        return no_adaptive_gains(cs.i_p)
 
     # --- the law -------------------------------------------------------------------------------
     @staticmethod
@@ -239,7 +235,8 @@ class CascadedPID:
         return PIDState(i_p=jnp.zeros_like(eps_p), i_a=jnp.zeros_like(eps_a), w_p=eps_p, w_a=eps_a)
 
     def step(self, cs: PIDState, x, t, ref, params: PIDParams, dt, ops=None):
-        """One sample: ``(U_k (4,), next memory, signals)``; the signals are ``e`` (position
+        """One sample: a :class:`~jaxsmc.contracts.ControlOutput` of ``U_k (4,)``, the next memory
+        and the signals; the signals are ``e`` (position
         errors, and attitude errors against the commanded attitude) and ``eps`` (the six
         inner-loop errors :math:`\\epsilon`, m/s and rad/s) ``(6,)``, ``att_cmd``
         :math:`(\\phi_d, \\theta_d)` ``(2,)`` and ``integral`` :math:`I` ``(6,)``."""
@@ -259,7 +256,7 @@ class CascadedPID:
             "att_cmd": cmd,
             "integral": cat(cs.i_p, cs.i_a),
         }
-        return U, PIDState(i_p=i_p, i_a=i_a, w_p=w_p, w_a=w_a), signals
+        return ControlOutput(U, PIDState(i_p=i_p, i_a=i_a, w_p=w_p, w_a=w_a), signals)
 
 
 registry.register_controller(CascadedPID())

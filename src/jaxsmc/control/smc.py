@@ -54,6 +54,7 @@ import jax.numpy as jnp
 from .. import registry
 from .._pytree import pytree_dataclass
 from .._schema import ConfigError, Field, pos
+from ..contracts import Controller, ControlOutput
 from ..dynamics.quadrotor import PlantParams, coupling
 from . import surfaces as _surfaces  # noqa: F401  (registers the built-in surfaces)
 from . import switching as _switching  # noqa: F401  (registers the built-in switching laws)
@@ -67,7 +68,6 @@ from .base import (
     groups,
     limit_force,
     limits_of,
-    no_adaptive_gains,
     nominal_plant,
     position_feedforward,
     reference,
@@ -109,7 +109,7 @@ class ControllerState(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
-class SlidingMode:
+class SlidingMode(Controller):
     """Sliding-mode cascade with a static choice of surface and switching law (registered names).
 
     ``ops`` is kept for callers of the flat layout (``Cascade("itsmc", ops=...)``); the rollout
@@ -190,10 +190,10 @@ class SlidingMode:
         """The logged signals: errors, surfaces and, for an adaptive law, ζ1."""
         return ("e", "S", "zeta1") if self._sw.ADAPTIVE else ("e", "S")
 
-    def adaptive_gains(self, cs: ControllerState) -> jax.Array:
-        """ζ1 of the six channels ``(6, *batch)``; zeros for a law without adaptive gains."""
+    def adaptive_gains(self, cs: ControllerState) -> jax.Array | None:
+        """ζ1 of the six channels ``(6, *batch)``; None for a law without adaptive gains."""
         if not self._sw.ADAPTIVE:
-            return no_adaptive_gains(cs.filt_angle)
+            return None
         return cat(cs.st_p.zeta1, cs.st_a.zeta1)
 
     # --- the laws ------------------------------------------------------------------------------
@@ -232,10 +232,11 @@ class SlidingMode:
         return ControllerState(surf_p, surf_a, st_p, st_a, cmd, jnp.zeros_like(cmd))
 
     def step(self, cs: ControllerState, x, t, ref, params: ControllerParams, dt, ops: Ops | None = None):
-        """One sample: ``(U_k (4,), next memory, signals)``, all from values at step k; the
-        signals are ``e``, ``de``, ``S``, ``zeta1`` ``(6,)``, the raw attitude command
-        ``att_cmd`` :math:`(\\phi_d, \\theta_d)` ``(2,)`` and, with limits and anti-windup, the
-        actuator's command prepared from ``U_k`` (``actuator_cmd``, see :meth:`Limits.prepare`)."""
+        """One sample: a :class:`~jaxsmc.contracts.ControlOutput` of ``U_k (4,)``, the next memory
+        and the signals, all from values at step k; the signals are ``e``, ``de``, ``S``,
+        ``zeta1`` ``(6,)`` and the raw attitude command ``att_cmd`` :math:`(\\phi_d, \\theta_d)`
+        ``(2,)``; with limits and anti-windup, the actuator's command prepared from ``U_k``
+        (``actuator_cmd``, see :meth:`Limits.prepare`)."""
         ops = self.ops if ops is None else ops
         r, dr, ddr = reference(ref, t, x)
         p = params.plant
@@ -280,19 +281,14 @@ class SlidingMode:
         signals = dict(e=cat(e_p, e_a), de=cat(de_p, de_a), S=cat(S_p, S_a), att_cmd=cmd)
         if self._sw.ADAPTIVE:
             signals["zeta1"] = self.adaptive_gains(cs)
-        if prepared is not None:  # the actuator's command, prepared once (base.Limits.prepare)
-            signals["actuator_cmd"] = prepared
-        return U, nxt, signals
+        return ControlOutput(U, nxt, signals, actuator_cmd=prepared)
 
     def _anti_windup(self, excess, dsurf, dst):
         r"""Memory derivatives of one group under the anti-windup scheme, given the excess
         :math:`\Delta` ``(3, *batch)`` of realised over commanded acceleration."""
         sat = jnp.abs(excess) > 1e-3  # m/s², rad/s²: above float32 rounding of the realised input
-        fields = getattr(dst, "_fields", ())
-        if "zeta1" in fields:
-            dst = dst._replace(zeta1=jnp.where(sat, jnp.minimum(dst.zeta1, 0.0), dst.zeta1))
-        if self.anti_windup == "backcalc" and "v" in fields:
-            dst = dst._replace(v=dst.v + excess / self.aw_time)
+        backcalc = self.aw_time if self.anti_windup == "backcalc" else None
+        dst = self._sw.windup(dst, sat, excess, backcalc)
         if self.anti_windup == "conditioned":
             dsurf = dsurf - excess
         return dsurf, dst

@@ -1,6 +1,6 @@
 r"""Sliding surfaces, one per class, each acting on a group of channels (arrays of shape ``(n,)``).
 
-A surface has two pure functions:
+A surface (:class:`jaxsmc.contracts.Surface`) has two pure functions:
 
 * ``init(e, de, gains) -> state``: its memory at :math:`t = 0`;
 * ``__call__(e, de, state, gains, ops) -> (S, acc_corr, dstate)``: the sliding variable :math:`S`, the
@@ -23,11 +23,12 @@ import jax.numpy as jnp
 from .. import registry
 from .._math import spow
 from .._schema import UNIT6, pos
+from ..contracts import Surface
 from .gains import GainSpec
 from .surrogates import EXACT
 
 
-class ITSMC:
+class ITSMC(Surface):
     r"""Integral terminal surface (proposed), eqs. (5), (7), (9), (10):
 
     .. math::
@@ -57,7 +58,7 @@ class ITSMC:
         return de + I, -dI, dI
 
 
-class LSMC:
+class LSMC(Surface):
     r"""Linear surface: :math:`S = \dot e + \rho e`, :math:`a_{eq} = \text{nominal} - \rho\dot e`.
     No memory."""
 
@@ -72,7 +73,7 @@ class LSMC:
         return de + gains.rho * e, -gains.rho * de, ()
 
 
-class TSMC:
+class TSMC(Surface):
     r"""Terminal surface: :math:`S = \dot e + \beta\,\mathrm{sig}(e)^\lambda`,
 
     .. math::

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 
 from .. import registry
 from .._schema import nonneg, pos
+from ..contracts import SwitchingLaw
 from .gains import GainSpec
 from .surrogates import EXACT
 
@@ -30,25 +31,6 @@ class STState(NamedTuple):
 
     v: jax.Array
     zeta1: jax.Array
-
-
-class SwitchingLaw:
-    """The interface of a switching law, and the defaults of what is optional.
-
-    A law has a ``name``, a table ``GAINS`` of :class:`~jaxsmc.control.gains.GainSpec` and three
-    pure functions of one group of three channels: ``init(gains) -> st`` its memory (a pytree),
-    ``output(S, st, gains, ops) -> u_sw`` ``(3, *batch)`` (an acceleration) and
-    ``deriv(S, st, gains, ops) -> dst`` the time derivative of its memory. Optional:
-
-    * ``ADAPTIVE`` (default False): its memory has an adaptive gain ``st.zeta1`` ``(3, *batch)``,
-      which the cascade logs and the metrics report (``zeta1_end``; zeros for a law without).
-
-    Register one with :func:`jaxsmc.registry.register_switching`; subclassing gives the defaults.
-    """
-
-    name: str
-    GAINS: dict = {}
-    ADAPTIVE = False
 
 
 class AdaptiveSuperTwisting(SwitchingLaw):
@@ -73,6 +55,15 @@ class AdaptiveSuperTwisting(SwitchingLaw):
     @staticmethod
     def output(S, st: STState, gains, ops=EXACT):
         return -st.zeta1 * ops.sig(S, 0.5) + st.v
+
+    @staticmethod
+    def windup(dst: STState, saturated, excess, backcalc) -> STState:
+        r"""While the actuator saturates, :math:`\zeta_1` does not grow; with back-calculation
+        (time constant ``backcalc``, s) the excess feeds :math:`\dot v`."""
+        dst = dst._replace(zeta1=jnp.where(saturated, jnp.minimum(dst.zeta1, 0.0), dst.zeta1))
+        if backcalc is not None:
+            dst = dst._replace(v=dst.v + excess / backcalc)
+        return dst
 
     @staticmethod
     def deriv(S, st: STState, gains, ops=EXACT) -> STState:

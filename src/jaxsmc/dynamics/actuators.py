@@ -1,29 +1,6 @@
-r"""The actuator stage: what turns the controller's command into what the plant receives.
-
-An actuator is a static object (a frozen dataclass) with
-
-* ``name``;
-* ``init(u, params) -> state``: its memory at :math:`t = 0` given the first command;
-* ``step(state, cmd, params, h, ops) -> (u_plant, state, info)``: the plant input held over the
-  next plant step ``h``, the next memory, and a dict of named arrays logged with the trajectory
-  (rotor speeds and the like; empty for the ideal actuator); ``ops`` chooses exact limits or
-  limits with surrogate derivatives (:meth:`jaxsmc.control.surrogates.Ops.clip`). ``cmd`` is the
-  controller's command, or what ``prepare`` made of it.
-
-Optionally:
-
-* ``prepare(u, params, ops) -> cmd``: what the actuator makes of a command, once per controller
-  sample (the command is held over the plant's sub-steps; the rotors: allocation, desaturation
-  and speed commands);
-* ``feed(plant_params, info) -> plant_params``: plant parameters the actuator sets over the step
-  (the rotors set :math:`\Omega_r` of eq. 1);
-* ``realize(u, params, ops) -> u``: the input the actuator settles to for a held command, with its
-  limits (no lag): what a saturation-aware controller compares its command with;
-* ``prepare_realized(u, params, ops) -> (cmd, u)``: ``prepare`` and ``realize`` from one
-  allocation (a saturation-aware controller needs both; see :class:`jaxsmc.control.base.Limits`);
-* ``fields``, ``field_defaults``, ``validate(section, raw)``, ``from_config(section)`` and
-  ``build_params(section, dtype)``: its ``[actuator]`` keys, their checks, the static instance and
-  the ``actuator_params`` pytree.
+r"""The actuators the package ships, each a :class:`~jaxsmc.contracts.Actuator` (the contract:
+``init`` and ``step``, and optional behaviour with identity defaults): the paper's ideal actuator
+and four rotors behind a mixer (:mod:`jaxsmc.dynamics.rotors`).
 
 Register a new actuator with :func:`jaxsmc.registry.register_actuator`.
 """
@@ -37,11 +14,12 @@ import numpy as np
 from .. import registry
 from .._schema import ConfigError, Field, nonneg, pos
 from .._xla import desaturation_vjp
+from ..contracts import Actuator
 from . import rotors as R
 
 
 @dataclasses.dataclass(frozen=True)
-class Ideal:
+class Ideal(Actuator):
     """The paper's actuator: the plant receives the command itself, at once (the identity)."""
 
     name = "ideal"
@@ -54,13 +32,9 @@ class Ideal:
     def step(state, u, params, h, ops=None):
         return u, state, {}
 
-    @staticmethod
-    def realize(u, params, ops=None):
-        return u
-
 
 @dataclasses.dataclass(frozen=True)
-class Rotors:
+class Rotors(Actuator):
     r"""Four rotors behind a mixer (:mod:`jaxsmc.dynamics.rotors`).
 
     Per controller sample: the command :math:`(U_1, U_2, U_3, U_4)` is allocated to rotor thrusts and

@@ -1,7 +1,8 @@
 r"""External disturbances :math:`d(t) = (d_x, d_y, d_z, d_\phi, d_\theta, d_\psi)` (m/s², rad/s²).
 
-Every disturbance is a pytree with three pure functions, so stateful ones (coloured noise) carry
-their memory through the rollout like the controller does:
+Every disturbance is a pytree (a :class:`jaxsmc.contracts.Disturbance`) with three pure
+functions, so stateful ones (coloured noise) carry their memory through the rollout like the
+controller does:
 
 * ``init(dtype, batch) -> state``;
 * ``__call__(t, state) -> d`` of shape ``(6, *batch)`` (evaluated at the integrator's stages);
@@ -18,19 +19,12 @@ import jax
 import jax.numpy as jnp
 
 from .._pytree import pytree_dataclass
+from ..contracts import Disturbance
 from . import noise
 
 
-class _Stateless:
-    def init(self, dtype, batch):
-        return ()
-
-    def advance(self, state, k, dt):
-        return ()
-
-
 @pytree_dataclass
-class Sine(_Stateless):
+class Sine(Disturbance):
     r"""The paper's disturbance, scaled: :math:`d_i(t) = A\sin(\omega t)` on all six channels.
 
     amplitude A (m/s², rad/s²), omega ω (rad/s). The paper preset has A = 1, ω = 1.
@@ -45,7 +39,7 @@ class Sine(_Stateless):
 
 
 @pytree_dataclass
-class Sines(_Stateless):
+class Sines(Disturbance):
     r"""Per channel a sum of K sinusoids :math:`d_i(t) = \sum_k a_{ik}\sin(\omega_{ik} t + \varphi_{ik})`.
 
     amp, freq (rad/s), phase (rad): shape ``(6, K, *batch)``. Bounds (Assumption 2):
@@ -61,7 +55,7 @@ class Sines(_Stateless):
 
 
 @pytree_dataclass
-class Steps(_Stateless):
+class Steps(Disturbance):
     r"""Steps :math:`d_i(t) = \sum_j s_{ij}\,H(t - t_{ij})` at times ``time`` (s) of sizes ``size``,
     shape ``(6, J, *batch)``. Breaks Assumption 2 (unbounded :math:`\dot d`) on purpose."""
 
@@ -73,7 +67,7 @@ class Steps(_Stateless):
 
 
 @pytree_dataclass
-class Gust:
+class Gust(Disturbance):
     r"""Wind gusts on the translational channels: white noise through a first-order Dryden-style
     shaping filter :math:`H(s) = \sigma\sqrt{2\tau}/(1 + \tau s)`, :math:`\tau = L/V`, sampled exactly
     at the controller rate and held over each step (zero-order hold):
@@ -104,7 +98,7 @@ class Gust:
 
 
 @pytree_dataclass
-class Sum:
+class Sum(Disturbance):
     """The sum of several disturbances (a tuple ``parts``); its state is the tuple of their states."""
 
     parts: tuple
@@ -134,7 +128,7 @@ class MeasurementNoise:
 
 
 @pytree_dataclass
-class Scaled:
+class Scaled(Disturbance):
     r"""A disturbance scaled per channel: :math:`d_i(t) = k_i\,d^{inner}_i(t)` with ``gain (6, ...)``
     (an airframe's scale of a scenario family's magnitudes, :mod:`jaxsmc.batch.scenarios`)."""
 

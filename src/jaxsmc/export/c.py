@@ -34,6 +34,7 @@ import numpy as np
 from .. import __version__
 from .._schema import ConfigError
 from ..control import references
+from ..control.smc import ControllerParams, ControllerState
 from ..dynamics import rotors as R
 from ..io import atomic_write
 from ..sim.config import Config, build
@@ -92,7 +93,8 @@ def gains_header(raw: dict, cfg: Config) -> str:
     params = cfg.controller_params()
     p = params.plant
     g = params.gains
-    lim = getattr(params, "limits", None)
+    wn = params.wn if isinstance(params, ControllerParams) else 0.0  # the PID has no command filter
+    lim = params.limits  # smc and pid (check_exportable) both know their limits
     rotors = raw["actuator"]["kind"] == "rotors"
     aw = ANTI_WINDUP[c.get("anti_windup", "off")] if (kind == "smc" and lim is not None) else 0
     lines = [
@@ -120,7 +122,7 @@ def gains_header(raw: dict, cfg: Config) -> str:
         _array("JSMC_B", p.b),
         _array("JSMC_C", p.c),
         _array("JSMC_F", p.f),
-        f"#define JSMC_WN {_num(getattr(params, 'wn', 0.0))}  /* rad/s, the command filter */",
+        f"#define JSMC_WN {_num(wn)}  /* rad/s, the command filter */",
         f"#define JSMC_AW_TIME {_num(c.get('aw_time', 0.05))}  /* s, back-calculation time */",
     ]
     if lim is not None:
@@ -183,7 +185,7 @@ def c_state(cs) -> jax.Array:
     """A JAX controller memory as the ``jsmc_state`` fields in order ``(34,)`` (the other
     controller's fields zero)."""
     z3 = jnp.zeros(3)
-    if hasattr(cs, "st_p"):  # the sliding-mode cascade
+    if isinstance(cs, ControllerState):  # the sliding-mode cascade
         surf = lambda a: a if isinstance(a, jax.Array) and a.shape == (3,) else z3  # noqa: E731
         parts = [surf(cs.surf_p), surf(cs.surf_a), cs.st_p.v, cs.st_p.zeta1, cs.st_a.v, cs.st_a.zeta1]
         parts += [cs.filt_angle, cs.filt_rate, z3, z3, z3, z3]
@@ -206,14 +208,13 @@ def replay_jax(cfg: Config, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     def body(cs, k_y):
         k, y = k_y
         t = k.astype(ys.dtype) * dt
-        u, cs, sig = ctrl.step(cs, y, t, cfg.reference, params, dt, cfg.ops)
-        if "actuator_cmd" in sig:
-            cmd = sig["actuator_cmd"]
-        else:
-            prepare = getattr(act, "prepare", None)
-            cmd = None if prepare is None else prepare(u, cfg.actuator_params, cfg.ops)
-        w = jnp.zeros(4, ys.dtype) if cmd is None else cmd["omega_cmd"]
-        return cs, (jnp.concatenate([u, w]), c_state(cs))
+        out = ctrl.step(cs, y, t, cfg.reference, params, dt, cfg.ops)
+        cmd = out.actuator_cmd
+        if cmd is None:
+            cmd = act.prepare(out.u, cfg.actuator_params, cfg.ops)
+        # the rotors' speed commands; the ideal actuator's command is U itself
+        w = cmd["omega_cmd"] if isinstance(cmd, dict) else jnp.zeros(4, ys.dtype)
+        return out.state, (jnp.concatenate([out.u, w]), c_state(out.state))
 
     @jax.jit
     def run(ys):

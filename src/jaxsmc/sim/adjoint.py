@@ -25,9 +25,11 @@ import math
 import jax
 import jax.numpy as jnp
 
+from ..contracts import Adjoint
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Direct:
+class Direct(Adjoint):
     """No checkpointing; reverse mode through hand-written VJPs where they exist."""
 
     hand_vjp: bool = True
@@ -36,12 +38,12 @@ class Direct:
 
     def plant_rhs(self, plant):
         """The plant's right-hand side this adjoint differentiates."""
-        return plant.vjp_rhs if self.hand_vjp and hasattr(plant, "vjp_rhs") else plant.rhs
+        return plant.vjp_rhs if self.hand_vjp else plant.rhs
 
     def actuator(self, act):
-        """The actuator this adjoint differentiates: its ``with_hand_vjp(on)`` variant, where it
-        has one (on or off as ``hand_vjp``)."""
-        return act.with_hand_vjp(self.hand_vjp) if hasattr(act, "with_hand_vjp") else act
+        """The actuator this adjoint differentiates: its ``with_hand_vjp(on)`` variant (on or off
+        as ``hand_vjp``; the actuator itself where it has no hand-written backward pass)."""
+        return act.with_hand_vjp(self.hand_vjp)
 
     def scan(self, step, carry, n: int, *, store: bool, decimate: int):
         """The rollout's loop: ``step(carry, k) -> (carry, log)`` over the samples ``k = 0 .. n-1``

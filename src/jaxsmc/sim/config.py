@@ -37,7 +37,6 @@ from ..control.surrogates import EXACT, Ops
 from ..dynamics import actuators as _actuators  # noqa: F401  (registers the built-in actuators)
 from ..dynamics import disturbances
 from ..dynamics import plant as _plant  # noqa: F401  (registers the built-in plants)
-from ..dynamics.plant import hook as plant_hook
 from .integrators import INTEGRATORS
 from .metrics import MetricParams
 
@@ -122,7 +121,7 @@ def _kind_field(section: str) -> Field:
 
 
 def _controller_fields(ctrl) -> dict[str, Field]:
-    choices = ctrl.choices() if hasattr(ctrl, "choices") else {}
+    choices = ctrl.choices()
     return {
         k: dataclasses.replace(f, choices=tuple(choices.get(k, f.choices))) for k, f in ctrl.fields.items()
     }
@@ -131,7 +130,7 @@ def _controller_fields(ctrl) -> dict[str, Field]:
 def gain_specs(raw: dict) -> dict:
     """The gain table of ``raw``'s controller (``[gains]`` field name -> GainSpec)."""
     ctrl = _stage(raw, "controller")
-    section = {**getattr(ctrl, "field_defaults", {}), **raw.get("controller", {})}
+    section = {**ctrl.field_defaults, **raw.get("controller", {})}
     return ctrl.gain_specs(section)
 
 
@@ -147,12 +146,12 @@ def fields_of(raw: dict, section: str) -> dict[str, Field]:
     if section == "gains":
         return {k: g.field for k, g in gain_specs(raw).items()}
     if section == "actuator":
-        return {"kind": _kind_field("actuator"), **getattr(_stage(raw, "actuator"), "fields", {})}
+        return {"kind": _kind_field("actuator"), **_stage(raw, "actuator").fields}
     if section == "plant":
-        return {"kind": _kind_field("plant"), **plant_hook(_stage(raw, "plant"), "fields")}
+        return {"kind": _kind_field("plant"), **_stage(raw, "plant").fields}
     fields = dict(SCHEMA[section])
     if section == "sim":
-        fields["x0"] = _any(len(plant_hook(_stage(raw, "plant"), "x0_names")))
+        fields["x0"] = _any(len(_stage(raw, "plant").x0_names))
     return fields
 
 
@@ -162,13 +161,13 @@ def _defaults(raw: dict, section: str) -> dict:
     out = {"kind": KIND_DEFAULTS[section]} if section in KIND_DEFAULTS else {}
     out.update(FIELD_DEFAULTS.get(section, {}))
     if section == "controller":
-        out.update(getattr(_stage(raw, "controller"), "field_defaults", {}))
+        out.update(_stage(raw, "controller").field_defaults)
     if section == "gains":
         out.update({k: g.default for k, g in gain_specs(raw).items() if g.default is not None})
     if section == "actuator":
-        out.update(getattr(_stage(raw, "actuator"), "field_defaults", {}))
+        out.update(_stage(raw, "actuator").field_defaults)
     if section == "plant":
-        out.update(plant_hook(_stage(raw, "plant"), "field_defaults"))
+        out.update(_stage(raw, "plant").field_defaults)
     return out
 
 
@@ -211,9 +210,7 @@ def validate(raw: dict) -> dict:
         raise ConfigError(f"sim.T: {T:g} s is not a whole multiple of sim.dt = {dt:g} s")
     substeps(out["sim"])  # the controller period a whole multiple of the plant step
     for section in ("controller", "actuator"):
-        stage = _stage(out, section)
-        if hasattr(stage, "validate"):
-            stage.validate(out[section], out)
+        _stage(out, section).validate(out[section], out)
     if out["metrics"]["cutoff_hz"] >= 0.5 / dt:
         raise ConfigError(f"metrics.cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
     if out["metrics"]["tv_from"] >= T:
@@ -336,7 +333,7 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
             if _kind(raw, "plant") != value:
                 old = raw.get("plant", {})
                 raw["plant"] = {"kind": value}
-                known = plant_hook(_stage(raw, "plant"), "fields")
+                known = _stage(raw, "plant").fields
                 raw["plant"].update({k: v for k, v in old.items() if k in known})
             continue
         if field not in fields_of(raw, section):
@@ -478,7 +475,7 @@ class Config:
     @property
     def surface(self) -> str | None:
         """The sliding surface's name (None for a controller without one)."""
-        return getattr(self.controller, "surface", None)
+        return self.controller.surface
 
     def controller_params(self):
         """What the controller knows (its ``params(cfg)``)."""
@@ -496,7 +493,7 @@ def build(raw: dict, dtype=None) -> Config:
     actuator = _stage(raw, "actuator")
     model = _stage(raw, "plant")
     return Config(
-        plant=plant_hook(model, "build_params")(p, dtype),
+        plant=model.build_params(p, dtype),
         gains=Gains({k: arr(v) for k, v in raw["gains"].items()}),
         wn=arr(raw["command_filter"]["wn"]),
         x0=arr(s["x0"]),
@@ -514,9 +511,7 @@ def build(raw: dict, dtype=None) -> Config:
         ),
         controller=_stage(raw, "controller").from_config(raw["controller"]),
         model=model,
-        actuator=actuator.from_config(raw["actuator"]) if hasattr(actuator, "from_config") else actuator,
+        actuator=actuator.from_config(raw["actuator"]),
         scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),
-        actuator_params=(
-            actuator.build_params(raw["actuator"], dtype) if hasattr(actuator, "build_params") else ()
-        ),
+        actuator_params=actuator.build_params(raw["actuator"], dtype),
     )

@@ -45,7 +45,7 @@ import jax.numpy as jnp
 
 from .. import registry
 from .._xla.tactics import cotangent_once, keep, vary_like
-from ..dynamics.plant import hook as plant_hook
+from ..contracts import ControlOutput, no_adaptive_gains
 from ..dynamics.plant import tracked_rows
 from . import metrics as M
 from .adjoint import Direct, segment_length
@@ -165,23 +165,22 @@ def _delayed(cfg: Config, buf, seen):
     return jnp.sum(w[:, None] * hist, axis=0), hist[1:]
 
 
-def _prepare(cfg: Config, u, signals):
+def _prepare(cfg: Config, out: ControlOutput):
     """What the actuator makes of a held command, once a sample: the controller's own preparation
-    if it made one (``signals["actuator_cmd"]``, one allocation for both), else the actuator's
-    optional ``prepare``; the command itself without one."""
-    if "actuator_cmd" in signals:
-        return signals["actuator_cmd"]
-    prepare = getattr(cfg.actuator, "prepare", None)
-    return u if prepare is None else prepare(u, cfg.actuator_params, cfg.ops)
+    if it made one (``out.actuator_cmd``, one allocation for both), else the actuator's
+    ``prepare``."""
+    if out.actuator_cmd is not None:
+        return out.actuator_cmd
+    return cfg.actuator.prepare(out.u, cfg.actuator_params, cfg.ops)
 
 
 def _upright(cfg: Config, x):
     """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees (read from the state in the
     plant's ``x0_names`` layout)."""
-    names = plant_hook(cfg.model, "x0_names")
+    names = cfg.model.x0_names
     if "phi" not in names or "theta" not in names:
         raise registry.PluginError(f"sim.tilt_bound: plant {cfg.model.name!r} has no states phi, theta")
-    r = jnp.unstack(plant_hook(cfg.model, "describe")(x))
+    r = jnp.unstack(cfg.model.describe(x))
     bound = math.radians(cfg.sim.tilt_bound)
     return (jnp.abs(r[names.index("phi")]) <= bound) & (jnp.abs(r[names.index("theta")]) <= bound)
 
@@ -244,9 +243,6 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
 
     n_sub = cfg.sim.substeps
     h = dt / n_sub
-    feed = getattr(act, "feed", None)
-    project = plant_hook(plant, "project")
-    describe = plant_hook(plant, "describe")
 
     def plant_step(x, a, cmd, t, dist):
         """One plant step of length ``h`` from ``t``: actuator, then integrator."""
@@ -254,9 +250,9 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         # U is read by the integrator's stages, the metrics and the divergence check: its
         # cotangent is summed once (docs/performance.md).
         U = cotangent_once(U)
-        pp = cfg.plant if feed is None else feed(cfg.plant, info)
+        pp = act.feed(cfg.plant, info)
         rhs = lambda s, xx: plant_rhs(xx, U, _expand(cfg.disturbance(s, dist), nb), pp)  # noqa: E731
-        return project(integrate(rhs, t, x, h)), a, U, info
+        return plant.project(integrate(rhs, t, x, h)), a, U, info
 
     def step(c: Carry, k):
         t = k.astype(dtype) * dt
@@ -265,12 +261,11 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         # The barrier changes no value; measured, the forward pass is faster with it
         # (docs/performance.md: XLA:CPU removes barriers before fusion, so it acts on the
         # simplification passes that come first).
-        u_cmd, cs, sig = jax.lax.optimization_barrier(
-            ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops)
-        )
+        out = jax.lax.optimization_barrier(ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops))
+        u_cmd, cs, sig = out.u, out.state, out.signals
         # what the actuator makes of the held command, once a sample (the rotors: allocation,
         # desaturation, speed commands); its sub-steps only integrate its memory
-        cmd = _prepare(cfg, u_cmd, sig)
+        cmd = _prepare(cfg, out)
         x, act_state, U, act_info = plant_step(c.x, c.act, cmd, t, c.dist)
         _check_stages(cfg, u_cmd, sig, U)
         if 1 < n_sub <= UNROLL:  # a few sub-steps: unrolled (measured faster than a loop)
@@ -299,7 +294,7 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt, act_info.get("saturated"))
         hold = lambda new, old: keep(valid, new, old)  # noqa: E731
         last = hold((U, _logged(cfg, sig), act_info), c.last) if store else c.last
-        log = (t, describe(c.x), *last, c.ctrl, valid) if store else None
+        log = (t, plant.describe(c.x), *last, c.ctrl, valid) if store else None
         nxt = Carry(
             x=hold(x, c.x),
             ctrl=hold(cs, c.ctrl),
@@ -324,14 +319,15 @@ def init_carry(cfg: Config) -> Carry:
     t0 = jnp.zeros((), dtype)
     ctrl, act = cfg.controller, cfg.actuator
     params = ctrl.params(cfg)
-    x0 = plant_hook(cfg.model, "initial_state")(cfg.x0)  # sim.x0's layout to the plant's state
+    x0 = cfg.model.initial_state(cfg.x0)  # sim.x0's layout to the plant's state
     _, seen = _measure(cfg, x0, jnp.int32(0))
     cs = ctrl.init(seen, t0, cfg.reference, params, cfg.ops)
     # U_prev of the accumulator starts at U_0 so the total variation has no spurious first jump.
-    u0, _, sig = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
-    act_state = act.init(u0, cfg.actuator_params)
+    out = ctrl.step(cs, seen, t0, cfg.reference, params, cfg.sim.dt, cfg.ops)
+    sig = out.signals
+    act_state = act.init(out.u, cfg.actuator_params)
     h = cfg.sim.dt / cfg.sim.substeps
-    U0, _, act_info = act.step(act_state, _prepare(cfg, u0, sig), cfg.actuator_params, h, cfg.ops)
+    U0, _, act_info = act.step(act_state, _prepare(cfg, out), cfg.actuator_params, h, cfg.ops)
     d = delay_buffer(cfg)
     carry = Carry(
         x=x0,
@@ -349,9 +345,10 @@ def init_carry(cfg: Config) -> Carry:
 
 
 def _finalize(cfg: Config, final: Carry) -> M.Metrics:
-    return M.finalize(
-        final.acc, final.diverged, final.t_div, cfg.sim.dt, cfg.controller.adaptive_gains(final.ctrl)
-    )
+    zeta1 = cfg.controller.adaptive_gains(final.ctrl)
+    if zeta1 is None:  # a controller without adaptive gains
+        zeta1 = no_adaptive_gains(final.x)
+    return M.finalize(final.acc, final.diverged, final.t_div, cfg.sim.dt, zeta1)
 
 
 def rollout(cfg: Config, *, store: bool = True, decimate: int = 1, adjoint=None) -> Result:
