@@ -1,11 +1,12 @@
 """jaxsmc: a differentiable, batched JAX simulator of a quadrotor under adaptive super-twisting
 sliding-mode control (ASTITSMC and its linear and terminal variants), built for gain tuning.
 
-The stage contracts: :mod:`jaxsmc.contracts`. The subpackages: :mod:`jaxsmc.dynamics` (plants, actuators, disturbances, noise),
-:mod:`jaxsmc.control` (references, gains, surfaces, switching laws, controllers), :mod:`jaxsmc.sim`
-(config, integrators, rollout, metrics), :mod:`jaxsmc.batch` (scenarios, evaluation, benchmarks),
-:mod:`jaxsmc.tuner` (gain tuning), :mod:`jaxsmc.robust` (worst-case search), :mod:`jaxsmc.airframe`,
-:mod:`jaxsmc.export`, :mod:`jaxsmc.distributed`, :mod:`jaxsmc.workflows` and :mod:`jaxsmc.cli`.
+The stage contracts: :mod:`jaxsmc.contracts`. The subpackages: :mod:`jaxsmc.dynamics` (plants,
+actuators, disturbances, noise), :mod:`jaxsmc.control` (references, gains, surfaces, switching
+laws, controllers), :mod:`jaxsmc.sim` (config, integrators, rollout, metrics), :mod:`jaxsmc.batch`
+(scenarios, evaluation, benchmarks), :mod:`jaxsmc.tuner` (gain tuning), :mod:`jaxsmc.robust`
+(worst-case search), :mod:`jaxsmc.airframe`, :mod:`jaxsmc.export`, :mod:`jaxsmc.distributed`,
+:mod:`jaxsmc.workflows` and :mod:`jaxsmc.cli`.
 Here: the subpackages and the few names a session starts with.
 """
 

@@ -7,10 +7,17 @@ are leaves that can be traced, batched and differentiated.
 from __future__ import annotations
 
 import dataclasses
+from typing import TypeAlias, dataclass_transform
 
 import jax
+import numpy as np
+
+Array: TypeAlias = jax.Array | np.ndarray
+"""A leaf of a parameter pytree: a NumPy array where a config is built (:func:`jaxsmc.build`), a
+``jax.Array`` or a tracer under ``jit``."""
 
 
+@dataclass_transform(frozen_default=True)
 def pytree_dataclass(cls=None, *, static: tuple[str, ...] = ()):
     """Make ``cls`` a frozen dataclass and register it with ``jax.tree_util.register_dataclass``."""
 

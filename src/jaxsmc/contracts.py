@@ -54,7 +54,7 @@ class Stage:
     REQUIRED: ClassVar[tuple[str, ...]] = ("name",)
 
 
-def missing(obj, base: type) -> list[str]:
+def missing(obj, base: type[Stage]) -> list[str]:
     """The members of ``REQUIRED`` that ``obj`` (an instance of ``base``) leaves undefined: an
     attribute it has not set, or a method it has not overridden."""
     out = []
@@ -242,10 +242,18 @@ class Controller(Stage):
 
     REQUIRED = ("name", "gain_specs", "from_config", "params", "init", "step")
 
-    logged: ClassVar[tuple[str, ...]] = ("e",)
-    surface: ClassVar[str | None] = None
     fields: ClassVar[dict[str, Field]] = {}
     field_defaults: ClassVar[dict[str, Any]] = {}
+
+    @property
+    def logged(self) -> tuple[str, ...]:
+        """The signals kept in a stored trajectory (at least ``"e"``)."""
+        return ("e",)
+
+    @property
+    def surface(self) -> str | None:
+        """The name of its sliding surface (None for a controller without one)."""
+        return None
 
     @required
     def gain_specs(self, section: dict) -> dict:

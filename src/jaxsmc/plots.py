@@ -302,7 +302,8 @@ def tuning_figures(
     ax.axhline(1.0, color="gray", lw=0.8)
     _marks(ax, selected, switches)
     ax.set_xlabel("step"), ax.set_ylabel("cost (start = 1)")
-    ax.legend(fontsize=7), ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
     sel = "" if selected is None else f"; selected: step {selected} (red)"
     ax.set_title(f"tuning loss{sel}" + ("; horizon switches dotted" if switches else ""))
     paths = [_save(fig, outdir / "fig_loss.png")]

@@ -34,6 +34,7 @@ import sys
 import types
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from . import contracts
 from ._schema import ConfigError
@@ -52,7 +53,7 @@ _TABLES = {
     "actuator": ACTUATORS,
 }
 
-BASES: dict[str, type] = {
+BASES: dict[str, type[contracts.Stage]] = {
     "surface": contracts.Surface,
     "switching": contracts.SwitchingLaw,
     "controller": contracts.Controller,
@@ -82,7 +83,7 @@ def _label(obj) -> str:
     return name if isinstance(name, str) else type(obj).__name__
 
 
-def register(kind: str, obj, *, replace: bool = False):
+def register(kind: str, obj: Any, *, replace: bool = False):
     """Check ``obj`` against the interface of ``kind`` (``surface``, ``switching``,
     ``controller``, ``plant``, ``actuator``) and register it under ``obj.name``; returns ``obj``.
 
@@ -109,7 +110,7 @@ def register(kind: str, obj, *, replace: bool = False):
         raise PluginError(f"{kind} plug-in {type(obj).__name__}: name must be an identifier, got {name!r}")
     if kind in ("surface", "switching"):
         _check_gains(kind, obj)
-    if kind == "plant" and len(obj.tracked) != 6:
+    if isinstance(obj, contracts.Plant) and len(obj.tracked) != 6:
         raise PluginError(
             f"plant plug-in {name!r}: tracked must name 6 state rows "
             f"(x, y, z, phi, theta, psi), got {len(obj.tracked)}"
@@ -250,6 +251,8 @@ def load_plugin_file(path: str | Path):
         raise PluginError(f"--plugin {str(path)!r}: no such file")
     name = f"jaxsmc_plugin_{path.stem}"
     spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise PluginError(f"--plugin {str(path)!r}: not a Python file")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     try:

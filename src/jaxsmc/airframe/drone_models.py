@@ -83,7 +83,7 @@ def from_drone_models(p: dict) -> tuple[dict, dict, dict]:
     T = _thrust(coef, n)
     r = T / w**2
     kf = float(2.0 / (1.0 / r.min() + 1.0 / r.max()))  # the minimax relative fit of T ~ kf w^2
-    err = float(np.max(np.abs(kf / r - 1.0)))
+    fit_err = float(np.max(np.abs(kf / r - 1.0)))
     g = -float(p.get("gravity_vec", [0.0, 0.0, -9.81])[2])
     plant = {
         "g": g,
@@ -107,4 +107,4 @@ def from_drone_models(p: dict) -> tuple[dict, dict, dict]:
         "tau_up": 1.0 / k,
         "tau_down": 1.0 / k,
     }
-    return plant, actuator, {"kf_fit_error": err, "rpm": [n_lo, n_hi]}
+    return plant, actuator, {"kf_fit_error": fit_err, "rpm": [n_lo, n_hi]}

@@ -89,7 +89,7 @@ def write_airframe(path: str | Path, source: str, *, base: str | None = None, ov
         raise ConfigError(f"airframe init: {path} must be a .toml file")
     if path.exists():
         raise ConfigError(f"airframe init: {path} exists; choose another name or remove it")
-    info = {}
+    info: dict = {}
     if source.startswith("drone-models:"):
         name = source.split(":", 1)[1]
         base = base or "crazyflie"

@@ -71,7 +71,8 @@ def run(
     seg = segment or segment_length(steps)
     rows = []
     spec = S.load_spec("paper")
-    x64 = jax.config.jax_enable_x64  # restored after: the precision is a process-wide switch
+    # restored after: the precision is a process-wide switch
+    x64 = bool(jax.dtypes.canonicalize_dtype(np.float64) == np.float64)
     try:
         for dtype in dtypes:
             jax.config.update("jax_enable_x64", dtype == "float64")

@@ -165,8 +165,8 @@ def make_evaluator(cfg: Config, example: S.Scenarios, devices, tile: int = TILE)
         c = vary_like(c, sc)
         return _tiled(lambda s: rollout(S.apply(c, s), store=False).metrics, sc, tile)
 
-    out_specs = Metrics(
-        *(P(None, AXIS) if f not in ("diverged", "t_div") else P(AXIS) for f in Metrics._fields)
+    out_specs = Metrics._make(
+        P(None, AXIS) if f not in ("diverged", "t_div") else P(AXIS) for f in Metrics._fields
     )
     fn = jax.shard_map(
         local, mesh=mesh, in_specs=(P(), jax.tree.map(_last_axis_spec, example)), out_specs=out_specs

@@ -59,7 +59,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
+from ..contracts import Disturbance
 from ..control import references
 from ..dynamics import disturbances as D
 from ..dynamics.rotors import RotorParams
@@ -120,7 +121,7 @@ def validate_spec(spec: dict) -> dict:
     """Fill defaults and check a spec: known families and keys, numbers in range, ``min <= max``."""
     if not isinstance(spec, dict) or not spec:
         raise ConfigError(f"scenario spec: expected at least one family table ({', '.join(FAMILIES)})")
-    out = {}
+    out: dict[str, dict] = {}
     for fam, table in spec.items():
         if fam not in FAMILIES:
             raise ConfigError(f"unknown scenario family {fam!r}; known: {', '.join(FAMILIES)}")
@@ -198,8 +199,8 @@ class Scenarios:
     index: position in its split, ``(B,)`` int32; seed: per-scenario uint32 seed of its noise streams.
     """
 
-    index: jax.Array
-    seed: jax.Array
+    index: Array
+    seed: Array
     paper: Any = None  # dict(amplitude (B,))
     sines: Any = None  # dict(amp, freq, phase (6,K,B), D (6,B), xi (6,B))
     gusts: Any = None  # dict(sigma (3,B), tau (B,), length_scale (B,))
@@ -225,7 +226,7 @@ def _u(key, lo_hi, shape=()):
 def _draw_one(key, spec: dict) -> dict:
     """One scenario's parameters (no batch axis)."""
     k = lambda fam, i=0: jax.random.fold_in(jax.random.fold_in(key, FAMILY_IDS[fam]), i)  # noqa: E731
-    out = {"seed": jax.random.bits(jax.random.fold_in(key, 0), (), jnp.uint32)}
+    out: dict[str, Any] = {"seed": jax.random.bits(jax.random.fold_in(key, 0), (), jnp.uint32)}
     if "paper" in spec:
         out["paper"] = {"amplitude": _u(k("paper"), spec["paper"]["amplitude"])}
     if "sines" in spec:
@@ -357,7 +358,7 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
     cast = lambda a: jnp.asarray(a, dtype)  # noqa: E731
     base = jax.tree.map(lambda a: jnp.asarray(a)[..., None], cfg)
     B = sc.index.shape[-1]
-    parts = []
+    parts: list[Disturbance] = []
     if sc.paper is not None:
         parts.append(
             D.Sine(
@@ -371,7 +372,7 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
         parts.append(D.Gust(cast(sc.gusts["sigma"]), cast(sc.gusts["tau"]), sc.seed))
     if sc.steps is not None:
         parts.append(D.Steps(cast(sc.steps["time"]), cast(sc.steps["size"])))
-    dist = (
+    dist: Disturbance = (
         parts[0]
         if len(parts) == 1
         else D.Sum(tuple(parts))

@@ -28,8 +28,8 @@ def _set_option(p, help: str) -> None:
     )
 
 
-def _common(full_config: bool = True) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(add_help=False)
+def _common(full_config: bool = True) -> _Parser:
+    p = _Parser(add_help=False)
     g = p.add_argument_group("configuration (shared by every command)")
     g.add_argument(
         "--preset", default="paper", help="packaged preset name, or a config file (which may extend one)"
@@ -77,11 +77,11 @@ def _common(full_config: bool = True) -> argparse.ArgumentParser:
     return p
 
 
-def distributed_options() -> argparse.ArgumentParser:
+def distributed_options() -> _Parser:
     """The options of a command that runs on several processes (``jax.distributed``): a parent
     parser for ``evaluate``, ``tune``, ``bench``, ``attack`` and any other command that evaluates
     on a mesh (``parents=[distributed_options()]``; the command then reads ``args.distributed``)."""
-    p = argparse.ArgumentParser(add_help=False)
+    p = _Parser(add_help=False)
     g = p.add_argument_group("several processes (docs/sharding.md; jaxsmc launch starts them on one machine)")
     g.add_argument(
         "--distributed",

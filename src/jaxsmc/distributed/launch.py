@@ -91,7 +91,8 @@ def launch(
         cmd.append("--distributed")
     lock = threading.Lock()
     procs, pumps = [], []
-    shares = core_shares(n) or [None] * n
+    cut = core_shares(n)
+    shares: list[tuple[int, ...] | None] = [None] * n if cut is None else list(cut)
     for i in range(n):
         p = subprocess.Popen(
             cmd,

@@ -42,7 +42,7 @@ def listen(port: int = 0) -> socket.socket:
 def accept(server: socket.socket, n: int, deadline: float) -> list[socket.socket]:
     """Process 0: the links of ``n`` processes that connect to ``server`` before ``deadline``
     (fewer if some do not)."""
-    conns = []
+    conns: list[socket.socket] = []
     while len(conns) < n and (left := deadline - time.monotonic()) > 0:
         server.settimeout(left)
         try:

@@ -60,8 +60,9 @@ def _broadcast_bytes(data: bytes | None) -> bytes:
     """Process 0's ``data`` on every process (two broadcasts: the length, then the bytes)."""
     from jax.experimental import multihost_utils as mh
 
-    n = int(mh.broadcast_one_to_all(np.asarray(len(data) if is_writer() else 0, np.int64)))
-    buf = np.frombuffer(data, np.uint8) if is_writer() else np.zeros(n, np.uint8)
+    mine = data if is_writer() and data is not None else b""
+    n = int(mh.broadcast_one_to_all(np.asarray(len(mine) if is_writer() else 0, np.int64)))
+    buf = np.frombuffer(mine, np.uint8) if is_writer() else np.zeros(n, np.uint8)
     return mh.broadcast_one_to_all(buf).tobytes()
 
 
@@ -72,7 +73,7 @@ def share(fn: Callable[[], Any]) -> Any:
     a single process, just ``fn()``."""
     if jax.process_count() == 1:
         return fn()
-    err = None
+    err: Exception | None = None
     if is_writer():
         try:
             payload = ("ok", fn())

@@ -101,6 +101,7 @@ def run(argv: list[str], prog: str, how: str, cmd: list[str] | None = None) -> i
     held: list[bytes] = []
     said = False
     buf = b""
+    assert child.stderr is not None  # started with stderr=PIPE
     fd = child.stderr.fileno()
     while chunk := os.read(fd, 65536):
         *lines, buf = (buf + chunk).split(b"\n")

@@ -15,10 +15,9 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from ..contracts import Disturbance
 from . import noise
 
@@ -30,8 +29,8 @@ class Sine(Disturbance):
     amplitude A (m/s², rad/s²), omega ω (rad/s). The paper preset has A = 1, ω = 1.
     """
 
-    amplitude: jax.Array
-    omega: jax.Array
+    amplitude: Array
+    omega: Array
 
     def __call__(self, t, state=()):
         v = self.amplitude * jnp.sin(self.omega * t)
@@ -46,9 +45,9 @@ class Sines(Disturbance):
     :math:`|d_i| \le \sum_k |a_{ik}|` and :math:`|\dot d_i| \le \sum_k |a_{ik}|\omega_{ik}`.
     """
 
-    amp: jax.Array
-    freq: jax.Array
-    phase: jax.Array
+    amp: Array
+    freq: Array
+    phase: Array
 
     def __call__(self, t, state=()):
         return jnp.sum(self.amp * jnp.sin(self.freq * t + self.phase), axis=1)
@@ -59,8 +58,8 @@ class Steps(Disturbance):
     r"""Steps :math:`d_i(t) = \sum_j s_{ij}\,H(t - t_{ij})` at times ``time`` (s) of sizes ``size``,
     shape ``(6, J, *batch)``. Breaks Assumption 2 (unbounded :math:`\dot d`) on purpose."""
 
-    time: jax.Array
-    size: jax.Array
+    time: Array
+    size: Array
 
     def __call__(self, t, state=()):
         return jnp.sum(jnp.where(t >= self.time, self.size, 0.0), axis=1)
@@ -80,9 +79,9 @@ class Gust(Disturbance):
     x, y, z) and correlation time τ (s). sigma ``(3, *batch)``, tau ``batch``, seed ``batch`` (uint32).
     """
 
-    sigma: jax.Array
-    tau: jax.Array
-    seed: jax.Array
+    sigma: Array
+    tau: Array
+    seed: Array
 
     def init(self, dtype, batch):
         return self.sigma * noise.normal(self.seed, 0, 3, dtype, stream=1)
@@ -120,8 +119,8 @@ class MeasurementNoise:
     """Gaussian noise on what the controller sees: std ``(n, *batch)`` (the units of what the plant
     exposes to sensing, ``n`` its size: 12 for the quadrotor), seed ``batch``."""
 
-    std: jax.Array
-    seed: jax.Array
+    std: Array
+    seed: Array
 
     def __call__(self, x, k):
         return x + self.std * noise.normal(self.seed, k, x.shape[0], x.dtype, stream=2)
@@ -133,7 +132,7 @@ class Scaled(Disturbance):
     (an airframe's scale of a scenario family's magnitudes, :mod:`jaxsmc.batch.scenarios`)."""
 
     inner: Any
-    gain: jax.Array
+    gain: Array
 
     def init(self, dtype, batch):
         return self.inner.init(dtype, batch)

@@ -28,13 +28,20 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from .._xla.tactics import sincos
 
 
 class Eq1Coefficients:
     """The coefficients of eq. (1) from a parameter set with ``m``, ``Jx``, ``Jy``, ``Jz``, ``Jr``
     and ``K`` (:class:`PlantParams`, and the rigid body's as the nominal model a controller takes)."""
+
+    m: Array
+    Jx: Array
+    Jy: Array
+    Jz: Array
+    Jr: Array
+    K: Array
 
     @property
     def a(self) -> jax.Array:
@@ -52,7 +59,7 @@ class Eq1Coefficients:
     def c(self) -> jax.Array:
         """Drag coefficients :math:`c_1..c_6`, shape ``(6,)``."""
         inertia = jnp.stack([self.m, self.m, self.m, self.Jx, self.Jy, self.Jz])
-        return self.K / inertia
+        return jnp.asarray(self.K) / inertia
 
     @property
     def f(self) -> jax.Array:
@@ -71,14 +78,14 @@ class PlantParams(Eq1Coefficients):
         Omega_r: rotor relative speed, rad/s (0 in the paper preset; kept so a rotor model can feed it).
     """
 
-    g: jax.Array
-    m: jax.Array
-    Jx: jax.Array
-    Jy: jax.Array
-    Jz: jax.Array
-    Jr: jax.Array
-    K: jax.Array
-    Omega_r: jax.Array
+    g: Array
+    m: Array
+    Jx: Array
+    Jy: Array
+    Jz: Array
+    Jr: Array
+    K: Array
+    Omega_r: Array
 
 
 def coefficients(p: PlantParams) -> tuple:
@@ -110,7 +117,8 @@ def coupling_rows(dphi, dth, dpsi, a, b, Omega_r) -> tuple:
 def coupling(rates: jax.Array, p: PlantParams) -> jax.Array:
     r"""The coupling terms of :func:`coupling_rows` for ``rates`` :math:`= (\dot\phi, \dot\theta,
     \dot\psi)` ``(3, ...)``, stacked to ``(3, ...)`` (the controller cancels them)."""
-    return jnp.stack(coupling_rows(*jnp.unstack(rates), p.a, p.b, p.Omega_r))
+    dphi, dth, dpsi = jnp.unstack(rates)
+    return jnp.stack(coupling_rows(dphi, dth, dpsi, p.a, p.b, p.Omega_r))
 
 
 def rhs(x, U, d, coef, sin, cos) -> jax.Array:

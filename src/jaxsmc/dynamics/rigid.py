@@ -43,7 +43,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from .quadrotor import Eq1Coefficients
 
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r", "psi_u")
@@ -68,18 +68,18 @@ class RigidParams(Eq1Coefficients):
     eq. (1) takes as its nominal model of this airframe.
     """
 
-    g: jax.Array
-    m: jax.Array
-    Jx: jax.Array
-    Jy: jax.Array
-    Jz: jax.Array
-    Jxy: jax.Array
-    Jxz: jax.Array
-    Jyz: jax.Array
-    Jr: jax.Array
-    K: jax.Array
-    Omega_r: jax.Array
-    dOmega_r: jax.Array
+    g: Array
+    m: Array
+    Jx: Array
+    Jy: Array
+    Jz: Array
+    Jxy: Array
+    Jxz: Array
+    Jyz: Array
+    Jr: Array
+    K: Array
+    Omega_r: Array
+    dOmega_r: Array
 
 
 def rotation(q) -> tuple:

@@ -36,11 +36,12 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 
 import jax
 import jax.numpy as jnp
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from ..control.surrogates import EXACT, Ops
 
 LAYOUTS = {"x": (45.0, -45.0, -135.0, 135.0), "+": (0.0, -90.0, 180.0, 90.0)}
@@ -58,13 +59,13 @@ class RotorParams:
         tau_up, tau_down: motor time constants when speeding up and slowing down, s.
     """
 
-    kf: jax.Array
-    km: jax.Array
-    arm: jax.Array
-    w_min: jax.Array
-    w_max: jax.Array
-    tau_up: jax.Array
-    tau_down: jax.Array
+    kf: Array
+    km: Array
+    arm: Array
+    w_min: Array
+    w_max: Array
+    tau_up: Array
+    tau_down: Array
 
     @property
     def T_min(self) -> jax.Array:
@@ -240,4 +241,4 @@ def lag(w, w_cmd, p: RotorParams, h) -> jax.Array:
 
 def Omega_r(w, spin=SPIN) -> jax.Array:
     r""":math:`\Omega_r = \sum_i s_i\omega_i` ``(*batch)``, rad/s."""
-    return sum(s * v for s, v in zip(spin, jnp.unstack(w)))
+    return functools.reduce(operator.add, (s * v for s, v in zip(spin, jnp.unstack(w))))

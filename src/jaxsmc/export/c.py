@@ -122,7 +122,7 @@ def gains_header(raw: dict, cfg: Config) -> str:
         _array("JSMC_B", p.b),
         _array("JSMC_C", p.c),
         _array("JSMC_F", p.f),
-        f"#define JSMC_WN {_num(wn)}  /* rad/s, the command filter */",
+        f"#define JSMC_WN {_num(float(wn))}  /* rad/s, the command filter */",
         f"#define JSMC_AW_TIME {_num(c.get('aw_time', 0.05))}  /* s, back-calculation time */",
     ]
     if lim is not None:
@@ -203,17 +203,17 @@ def replay_jax(cfg: Config, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ctrl, act = cfg.controller, cfg.actuator
     params = ctrl.params(cfg)
     dt = cfg.sim.dt
-    ys = jnp.asarray(ys, cfg.x0.dtype)
+    ys_j = jnp.asarray(ys, cfg.x0.dtype)
 
     def body(cs, k_y):
         k, y = k_y
-        t = k.astype(ys.dtype) * dt
+        t = k.astype(ys_j.dtype) * dt
         out = ctrl.step(cs, y, t, cfg.reference, params, dt, cfg.ops)
         cmd = out.actuator_cmd
         if cmd is None:
             cmd = act.prepare(out.u, cfg.actuator_params, cfg.ops)
         # the rotors' speed commands; the ideal actuator's command is U itself
-        w = cmd["omega_cmd"] if isinstance(cmd, dict) else jnp.zeros(4, ys.dtype)
+        w = cmd["omega_cmd"] if isinstance(cmd, dict) else jnp.zeros(4, ys_j.dtype)
         return out.state, (jnp.concatenate([out.u, w]), c_state(out.state))
 
     @jax.jit
@@ -223,5 +223,5 @@ def replay_jax(cfg: Config, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         last, (out, after) = jax.lax.scan(body, cs, (jnp.arange(ys.shape[0]), ys))
         return out, jnp.concatenate([first[None], after])
 
-    out, states = run(ys)
+    out, states = run(ys_j)
     return np.asarray(out), np.asarray(states)

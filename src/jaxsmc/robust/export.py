@@ -25,6 +25,7 @@ One file per scenario, with every parameter another simulator needs to replay it
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
@@ -56,7 +57,7 @@ def scenario_dict(
 ) -> dict:
     """Scenario ``i`` of the batch ``p`` as the tables of the module docstring."""
     col = lambda a: np.asarray(a, np.float64)[..., i]  # noqa: E731
-    dist = {"rise": float(dset.tau)}
+    dist: dict[str, Any] = {"rise": float(dset.tau)}
     for c, ch in enumerate(Z.CHANNELS):
         dist[ch] = {
             "amplitude": col(p.amp)[c].tolist(),

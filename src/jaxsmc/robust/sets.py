@@ -50,7 +50,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from .._schema import ConfigError
 from ..batch import scenarios as S
 from ..dynamics import disturbances as D
@@ -207,18 +207,18 @@ class Point:
     an airframe table); seed ``(B,)`` uint32 (the noise stream).
     """
 
-    amp: jax.Array
-    omega: jax.Array
-    phase: jax.Array
-    step_time: jax.Array
-    step_size: jax.Array
-    mass: jax.Array
-    inertia: jax.Array
-    drag: jax.Array
-    offset: jax.Array
-    noise: jax.Array
-    airframe: jax.Array
-    seed: jax.Array
+    amp: Array
+    omega: Array
+    phase: Array
+    step_time: Array
+    step_size: Array
+    mass: Array
+    inertia: Array
+    drag: Array
+    offset: Array
+    noise: Array
+    airframe: Array
+    seed: Array
 
     @property
     def n(self) -> int:
@@ -237,9 +237,9 @@ class Ramps:
     r"""Ramp steps :math:`d_i(t) = \sum_j s_{ij}\,\mathrm{clip}((t - t_{ij})/\tau, 0, 1)`: time,
     size ``(6, J, *batch)`` (s, m/s² or rad/s²), rise :math:`\tau` (s, scalar). Stateless."""
 
-    time: jax.Array
-    size: jax.Array
-    rise: jax.Array
+    time: Array
+    size: Array
+    rise: Array
 
     def init(self, dtype, batch):
         return ()

@@ -34,7 +34,7 @@ class Direct(Adjoint):
 
     hand_vjp: bool = True
 
-    segment = None
+    segment: int | None = None
 
     def plant_rhs(self, plant):
         """The plant's right-hand side this adjoint differentiates."""

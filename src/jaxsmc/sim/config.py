@@ -24,7 +24,7 @@ import jax
 import numpy as np
 
 from .. import registry
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from .._schema import ConfigError, Field, check_value
 from .._schema import any_real as _any
 from .._schema import nonneg as _nonneg
@@ -158,7 +158,7 @@ def fields_of(raw: dict, section: str) -> dict[str, Field]:
 def _defaults(raw: dict, section: str) -> dict:
     """What a missing key of ``section`` defaults to (stage kinds, a controller's field defaults,
     gains with a default value)."""
-    out = {"kind": KIND_DEFAULTS[section]} if section in KIND_DEFAULTS else {}
+    out: dict[str, Any] = {"kind": KIND_DEFAULTS[section]} if section in KIND_DEFAULTS else {}
     out.update(FIELD_DEFAULTS.get(section, {}))
     if section == "controller":
         out.update(_stage(raw, "controller").field_defaults)
@@ -295,7 +295,7 @@ def parse_value(text: str):
         raise ConfigError(f"cannot parse value {text!r}") from None
 
 
-def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
+def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | dict) -> dict:
     """Apply ``KEY=VALUE`` overrides (``gains.lam1=[90,80,70,80,80,90]``, ``sim.T=5``) to a copy of
     ``raw``. Setting ``reference.kind`` resets the reference to that kind's defaults first; setting
     ``controller.kind`` or ``actuator.kind`` resets that section (and, for a controller, the gains)
@@ -303,7 +303,7 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
     airframe as another model) and drops the others."""
     raw = copy.deepcopy(raw)
     if isinstance(overrides, dict):
-        items = overrides.items()
+        items = list(overrides.items())
     else:
         items = [o if isinstance(o, tuple) else _split(o) for o in overrides]
     items = sorted(items, key=lambda kv: not kv[0].endswith(".kind"))
@@ -344,7 +344,7 @@ def apply_overrides(raw: dict, overrides: list[str] | dict) -> dict:
     return raw
 
 
-def _split(item: str):
+def _split(item: str) -> tuple[str, str]:
     if "=" not in item:
         raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
     key, value = item.split("=", 1)
@@ -383,7 +383,7 @@ def load(
     from .gains_file import apply_gains_file, check_gains_meta, packaged_controller
 
     raw = resolve_source(preset, file)[0]
-    items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
+    items = list(overrides.items()) if isinstance(overrides, dict) else [_split(o) for o in overrides]
     stages = lambda key: key.startswith("controller.") or key.endswith(".kind")  # noqa: E731
     own_kind = _kind(raw, "controller")
     raw = apply_overrides(raw, {k: v for k, v in items if stages(k)})
@@ -408,9 +408,9 @@ class ScenarioScale:
     position offsets by ``length``, translational disturbances by ``accel``, attitude
     disturbances by ``ang_accel`` (all 1 in the paper preset)."""
 
-    length: jax.Array
-    accel: jax.Array
-    ang_accel: jax.Array
+    length: Array | float
+    accel: Array | float
+    ang_accel: Array | float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -454,12 +454,12 @@ class Config:
 
     plant: Any
     gains: Gains
-    wn: jax.Array
-    x0: jax.Array
+    wn: Array
+    x0: Array
     reference: Any
     disturbance: Any
     metrics: MetricParams
-    divergence_bound: jax.Array
+    divergence_bound: Array
     sim: SimSettings
     controller: Any
     model: Any = _plant.Quadrotor()
@@ -486,7 +486,7 @@ def build(raw: dict, dtype=None) -> Config:
     """Build a :class:`Config` from a validated raw dict, with leaves of ``dtype`` (default: float64
     when x64 is enabled, else float32)."""
     if dtype is None:
-        dtype = np.float64 if jax.config.jax_enable_x64 else np.float32
+        dtype = np.float64 if jax.dtypes.canonicalize_dtype(np.float64) == np.float64 else np.float32
     arr = lambda v: np.asarray(v, dtype=dtype)  # noqa: E731
     p, s, r = raw["plant"], raw["sim"], raw["reference"]
     ref_cls = references.REFERENCES[r["kind"]]

@@ -11,6 +11,7 @@ import copy
 import sys
 import tomllib
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from .config import ConfigError, _kind, _say_once, gain_specs, read_toml
@@ -77,7 +78,7 @@ def check_gains_meta(raw: dict, path, strict: bool = False) -> None:
         print(f"warning: {msg}", file=sys.stderr)
 
 
-def packaged_controller_file(preset: str | None, kind: str):
+def packaged_controller_file(preset: str | None, kind: str) -> Path | Traversable | None:
     """The airframe's own controller of kind ``kind`` (a ``[controller]`` and a ``[gains]``
     table): for a packaged preset ``presets/controllers/<preset>-<kind>.toml``, for a config file
     ``<stem>-<kind>.toml`` beside it (``jaxsmc airframe init`` writes one); None if there is none."""
@@ -86,8 +87,8 @@ def packaged_controller_file(preset: str | None, kind: str):
     if preset.endswith(".toml") or "/" in preset:
         f = Path(preset).with_name(f"{Path(preset).stem}-{kind}.toml")
         return f if f.is_file() else None
-    f = resources.files("jaxsmc").joinpath("presets", "controllers", f"{preset}-{kind}.toml")
-    return f if f.is_file() else None
+    t = resources.files("jaxsmc").joinpath("presets", "controllers", f"{preset}-{kind}.toml")
+    return t if t.is_file() else None
 
 
 def packaged_controller(raw: dict, preset: str | None, own_kind: str, quiet: bool = False) -> dict:

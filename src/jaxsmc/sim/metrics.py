@@ -41,7 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 
 
 @pytree_dataclass
@@ -49,49 +49,49 @@ class MetricParams:
     """tol: convergence tolerance on |e| (m, rad); cutoff_hz: chattering cut-off frequency (Hz);
     tv_from: time from which the chattering index counts (s)."""
 
-    tol: jax.Array
-    cutoff_hz: jax.Array
-    tv_from: jax.Array
+    tol: Array
+    cutoff_hz: Array
+    tv_from: Array
 
 
 class Accumulator(NamedTuple):
     n: jax.Array  # valid samples
     ise: jax.Array  # (6,)
-    iae: jax.Array
-    itae: jax.Array
-    peak_e: jax.Array
+    iae: Array
+    itae: Array
+    peak_e: Array
     last_bad: jax.Array  # (6,) index of the last sample with |e| >= tol, -1 if none
     tv: jax.Array  # (4,)
     n_tv: jax.Array  # valid samples counted in tv (those with t >= tv_from)
     tv_head: jax.Array  # (4,) variation of the samples before tv_from
-    effort: jax.Array
-    peak_U: jax.Array
-    U_prev: jax.Array
+    effort: Array
+    peak_U: Array
+    U_prev: Array
     hp1: jax.Array  # high-pass stage outputs (4,)
-    hp2: jax.Array
-    hp_energy: jax.Array
+    hp2: Array
+    hp_energy: Array
     mean: jax.Array  # Welford mean and M2 of U (4,)
-    m2: jax.Array
+    m2: Array
     n_sat: jax.Array  # valid samples at which the actuator saturated
 
 
 class Metrics(NamedTuple):
-    rmse: jax.Array
-    ise: jax.Array
-    iae: jax.Array
-    itae: jax.Array
-    peak_e: jax.Array
-    conv_time: jax.Array
-    converged: jax.Array
-    tv_rate: jax.Array
-    tv_head: jax.Array
-    hf_share: jax.Array
-    effort: jax.Array
-    peak_U: jax.Array
-    diverged: jax.Array
-    t_div: jax.Array
-    zeta1_end: jax.Array
-    sat_share: jax.Array
+    rmse: Array
+    ise: Array
+    iae: Array
+    itae: Array
+    peak_e: Array
+    conv_time: Array
+    converged: Array
+    tv_rate: Array
+    tv_head: Array
+    hf_share: Array
+    effort: Array
+    peak_U: Array
+    diverged: Array
+    t_div: Array
+    zeta1_end: Array
+    sat_share: Array
 
 
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")

@@ -32,6 +32,7 @@ import difflib
 import math
 import tomllib
 from importlib import resources
+from typing import Any
 
 from ..batch import scenarios as S
 from ..batch.long_horizon import WINDOW as LONG_WINDOW
@@ -39,7 +40,7 @@ from ..control import surrogates
 from ..sim.config import ConfigError, gain_specs, load
 from . import reparam as R
 
-SCHEMA = {
+SCHEMA: dict[str, dict[str, Any]] = {
     "base": {"preset": "paper", "surface": "itsmc", "set": [], "gains": ""},
     "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau"], "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},

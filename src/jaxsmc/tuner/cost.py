@@ -52,7 +52,7 @@ def chatter_estimate(m: Metrics, t_from: float, T_eval: float) -> jax.Array:
 
     (``tv_head`` plus ``tv_rate`` continued). Exact when the rate after :math:`t_c` is steady;
     equal to ``tv_rate`` when :math:`t_c = 0`."""
-    return (m.tv_head + (T_eval - t_from) * m.tv_rate) / T_eval
+    return jnp.asarray(m.tv_head + (T_eval - t_from) * m.tv_rate) / T_eval
 
 
 def _raw_terms(m: Metrics, tc: dict, train: bool = False) -> dict:

@@ -145,6 +145,7 @@ def after_validation(
     }
     state = state._replace(w_chatter=dual_step(state.w_chatter, v["chatter"], tc))
     best = state.best
+    assert best is not None  # set by the first validation, before any step
     if better(v, best["val"], tc["cost"]["chatter_cap"], limit):
         return state._replace(best={"step": state.step, "val": v, "u": _lists(state.u)}), row
     if o["rollback"] and (
@@ -268,6 +269,7 @@ def train(
             state, row = after_validation(state, v, row, tc, dtypes, limit)
             if row["rolled_back"]:
                 best = state.best
+                assert best is not None
                 run.log(
                     f"step {step}: validation {v['total']:.4g} with {v['failures']} diverged "
                     f"(best {best['val']['total']:.4g} at step {best['step']}): rolled back to "
@@ -294,6 +296,7 @@ def train(
             )
     _write_history(out / "history.csv", state.history)
     write_gains_history(out / "gains_history.npz", state.gains_history)
+    assert state.best is not None  # the first validation sets it
     return {
         "u": _arrays(state.best["u"], dtypes),
         "step": state.best["step"],

@@ -5,6 +5,7 @@ and the run's ``report.md`` (:func:`report_markdown`)."""
 from __future__ import annotations
 
 import copy
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -40,7 +41,7 @@ def heldout(run: Run, candidates: dict) -> dict:
         terms = jax.tree.map(np.asarray, terms)
         ok = ~np.asarray(m.diverged)
         conv = np.where(np.asarray(m.converged)[:3].all(0), np.asarray(m.conv_time)[:3].max(0), np.nan)
-        row = {"failure_rate": float(1 - ok.mean())}
+        row: dict[str, Any] = {"failure_rate": float(1 - ok.mean())}
         for k in ("tracking", "tracking_ise", "tracking_itae", "chatter", "effort"):
             v = terms[k][ok]
             row[k] = {
@@ -99,7 +100,7 @@ def gains_toml(run: Run, u: dict | None, note: str) -> str:
     if u is not None:
         cfg = R.apply(cfg, run.params, u)
     gains = {k: [_shortest(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
-    out = {"gains": gains}
+    out: dict[str, Any] = {"gains": gains}
     if "wn" in [p.name for p in run.params]:
         out["command_filter"] = {"wn": _shortest(np.asarray(cfg.wn))}
     raw = base_raw(run.tc)

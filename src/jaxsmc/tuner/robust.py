@@ -149,6 +149,7 @@ def val_worst(run, u) -> float:
     ctx.cfg = R.apply(run.cfg(T), run.params, u)
     seed = VAL_ATTACK_SEED + tc["scenarios"]["seed"]
     worst, _ = A.gradient_attack(ctx, r["val_iters"] * ctx.starts, seed=seed, keep=1)
+    assert worst.values is not None  # an attack of at least one iteration keeps its worst point
     return float(worst.values[0])
 
 

@@ -49,6 +49,7 @@ import pickle
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.flatten_util
@@ -144,6 +145,7 @@ class _Problem:
         worst, _ = A.gradient_attack(
             ctx, self.run.tc["robust"]["attack_steps"] * ctx.starts, seed=seed, keep=n
         )
+        assert worst.points is not None  # an attack keeps its worst points
         return worst.points  # n of them: the config holds pool <= attack_starts x attack_steps
 
     def train_terms(self, u) -> dict:
@@ -214,7 +216,7 @@ def cmaes_minmax(
         es.tell(X, [s[0] for s in scored])
         f, worst, terms = min(scored, key=lambda s: s[0])
         mean = to_u(es.mean)
-        row = {k: None for k in HISTORY + EXTRA}
+        row: dict[str, Any] = {k: None for k in HISTORY + EXTRA}
         row.update(
             step=g,
             horizon=prob.T,

@@ -96,6 +96,7 @@ def _load_state(out: Path, keep: int) -> dict:
 
 def _rescore(ctx: A.Context, worst: A.Worst) -> np.ndarray:
     """Exact cost of the kept points, re-evaluated together (what the exported files report)."""
+    assert worst.points is not None  # the caller skips a search that kept no points
     n = worst.points.n
     nd = len(ctx.devices)
     pad = math.ceil(n / nd) * nd
@@ -293,7 +294,7 @@ def _export(ctx: A.Context, raw: dict, results: dict, out: Path, dtype: str) -> 
                 pts,
                 int(i),
                 raw=raw,
-                cost=ctx.cost,
+                cost=ctx.cost if isinstance(ctx.cost, str) else getattr(ctx.cost, "__name__", "custom"),
                 value=float(vals[i]),
                 scale=ctx.scale,
                 method=m,

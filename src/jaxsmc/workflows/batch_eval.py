@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -166,7 +167,7 @@ def _long_config(cfg, T: float, starts: int):
 def _resume(out: Path, manifest: dict, chunk_dir: Path, log) -> dict:
     """The finished chunks (index -> metrics) of the same evaluation in ``out``; a new ``out``
     gets the manifest."""
-    done = {}
+    done: dict[int, Any] = {}
     if not (out / MANIFEST).exists():
         write_json(out / MANIFEST, manifest)
         return done
