@@ -30,9 +30,11 @@ import jax
 import numpy as np
 
 from jaxsmc.batch import evaluate as E
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.batch.bench import _paper_cost
-from jaxsmc.sim.config import build, load
+from jaxsmc.sim.built import build
+from jaxsmc.sim.config import load
 
 
 def best(fn, *args, repeats=3):
@@ -110,7 +112,7 @@ def main(argv=None):
     p.add_argument("--top", type=int, default=15, help="source functions listed")
     a = p.parse_args(argv)
     cfg = build(load(a.preset, overrides=[f"sim.T={a.horizon}"]), np.float32)
-    sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), a.batch)
+    sc = S.sample(S.split_key(0, "test"), families.load_spec("paper"), a.batch)
     dev = jax.devices()[:1]
     fwd = E.make_evaluator(cfg, sc, dev).lower(cfg, sc).compile()
     grad = E.make_value_and_grad(cfg, sc, dev, _paper_cost).lower(cfg, sc).compile()

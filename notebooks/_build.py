@@ -94,13 +94,13 @@ of the disturbance.""",
         (
             "code",
             """from jaxsmc import plots
-from jaxsmc.batch import evaluate as E, scenarios as S, summary as SM
+from jaxsmc.batch import evaluate as E, families, scenarios as S, summary as SM
 from jaxsmc.workflows import experiment
 N = 64 if SMALL else 4096
 T = 3.0 if SMALL else 20.0
 raw = jaxsmc.load("paper", overrides=[f"sim.T={T}"])
 cfg = jaxsmc.build(raw)
-spec = S.load_spec("mixed")
+spec = families.load_spec("mixed")
 print(spec)
 scen, met = E.evaluate(cfg, spec, n=N, seed=0, split="test")
 summ = SM.summarize(met, np.asarray(scen.index), np.asarray(scen.seed))
@@ -126,7 +126,7 @@ display(Image(filename=str(plots.replay_figure({f"#{worst}": run}, "out/02")), w
             """rows = []
 n = 32 if SMALL else 1024
 for lo, hi in ((0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, 40.0)):
-    sp = S.validate_spec({"paper": {"amplitude": [lo, hi]}})
+    sp = families.validate_spec({"paper": {"amplitude": [lo, hi]}})
     sc, m = E.evaluate(cfg, sp, n=n, seed=1, split="test")
     s = SM.summarize(m, np.asarray(sc.index), np.asarray(sc.seed))
     rows.append((f"{lo}-{hi}", s["failure_rate"], s["metrics"]["rmse.position"]["p50"], s["metrics"]["rmse.position"]["p95"]))
@@ -148,6 +148,7 @@ with the exact controller, and the tracking-versus-chattering trade-off.""",
             "code",
             """import dataclasses, jax.numpy as jnp, optax
 from jaxsmc.batch import scenarios as S
+from jaxsmc.batch import families
 from jaxsmc.tuner import reparam as R
 from jaxsmc.control import surrogates
 from jaxsmc.tuner import tuning as TU
@@ -157,7 +158,7 @@ raw = jaxsmc.load("paper", overrides=[f"sim.T={T_train}"])
 cfg = jaxsmc.build(raw)
 params = R.make_params(["lam1", "lam2", "eps", "tau"])
 u0 = R.initial_u(cfg, params)
-spec = S.load_spec("mixed")
+spec = families.load_spec("mixed")
 train = S.sample(S.split_key(0, "train"), spec, 16)
 ste = dataclasses.replace(cfg, ops=surrogates.make("ste"))
 

@@ -16,11 +16,13 @@ import jax
 import numpy as np
 
 from jaxsmc.batch import evaluate as E
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.batch.bench import _paper_cost
 from jaxsmc.distributed import is_writer, resolve, start
 from jaxsmc.io import atomic_write
-from jaxsmc.sim.config import build, load
+from jaxsmc.sim.built import build
+from jaxsmc.sim.config import load
 
 if __name__ == "__main__":
     out, n, T = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
@@ -28,7 +30,7 @@ if __name__ == "__main__":
     if "JAX_NUM_PROCESSES" in os.environ:
         start(resolve(timeout=60))
     cfg = build(load("paper", overrides=[f"sim.T={T}"]), np.float32)
-    sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), n)
+    sc = S.sample(S.split_key(0, "test"), families.load_spec("paper"), n)
     vg = E.make_value_and_grad(cfg, sc, jax.devices(), _paper_cost)
     value, grad = vg(cfg, sc)
     leaves = {

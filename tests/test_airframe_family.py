@@ -9,22 +9,23 @@ import numpy as np
 import pytest
 
 import jaxsmc
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.sim.config import ConfigError
 
 
 def _draw(n=64, preset="crazyflie", **over):
-    spec = S.load_spec("airframe")
+    spec = families.load_spec("airframe")
     spec["airframe"].update(over)
     raw = jaxsmc.load(preset, overrides=["plant.kind=rigid"])
-    S.check_airframe(spec, raw)
+    families.check_airframe(spec, raw)
     cfg = jaxsmc.build(raw, np.float64)
     return cfg, S.apply(cfg, S.sample(S.split_key(0, "train"), spec, n))
 
 
 def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_keeps_the_nominal():
     cfg, batch = _draw(t_min=[0.0, 0.3])
-    spec = {**S.load_spec("airframe")["airframe"], "t_min": [0.0, 0.3]}
+    spec = {**families.load_spec("airframe")["airframe"], "t_min": [0.0, 0.3]}
     ap, nom = batch.actuator_params, cfg.actuator_params
     ratio = lambda a, b: np.asarray(a).ravel() / float(b)  # noqa: E731
     for key in ("tau_up", "tau_down"):
@@ -49,7 +50,7 @@ def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_kee
 def test_the_batch_flies_and_a_slower_motor_is_what_the_rollout_sees():
     cfg, batch = _draw(4)
     cfg = jaxsmc.build(jaxsmc.load("crazyflie", overrides=["plant.kind=rigid", "sim.T=0.5"]), np.float64)
-    batch = S.apply(cfg, S.sample(S.split_key(0, "train"), S.load_spec("airframe"), 4))
+    batch = S.apply(cfg, S.sample(S.split_key(0, "train"), families.load_spec("airframe"), 4))
     res = jaxsmc.simulate(batch)
     assert np.asarray(res.traj.x).shape == (250, 12, 4)
     assert not np.any(np.asarray(res.metrics.diverged))
@@ -66,15 +67,15 @@ def test_the_batch_flies_and_a_slower_motor_is_what_the_rollout_sees():
 )
 def test_bad_ranges_are_named(over, needle):
     with pytest.raises(ConfigError, match=needle):
-        spec = S.validate_spec({"airframe": {**S.load_spec("airframe")["airframe"], **over}})
-        S.check_airframe(spec, jaxsmc.load("crazyflie"))
+        spec = families.validate_spec({"airframe": {**families.load_spec("airframe")["airframe"], **over}})
+        families.check_airframe(spec, jaxsmc.load("crazyflie"))
 
 
 def test_an_airframe_without_rotors_is_refused():
     with pytest.raises(
         ConfigError, match="airframe: perturbs the rotors; the config's actuator.kind is 'ideal'"
     ):
-        S.check_airframe(S.load_spec("airframe"), jaxsmc.load("paper"))
+        families.check_airframe(families.load_spec("airframe"), jaxsmc.load("paper"))
 
 
 def test_selecting_the_paper_law_on_a_preset_drops_the_projection_bound_once(capsys):

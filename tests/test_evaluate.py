@@ -12,6 +12,7 @@ import pytest
 
 import jaxsmc
 from jaxsmc.batch import evaluate as E
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.batch import summary as SM
 from jaxsmc.sim.metrics import Metrics
@@ -33,7 +34,7 @@ def _same(a: Metrics, b: Metrics, rtol=1e-9):
 
 
 def test_sharded_equals_unsharded_and_chunked_equals_unchunked():
-    cfg, spec = _cfg(), S.load_spec("mixed")
+    cfg, spec = _cfg(), families.load_spec("mixed")
     _, one = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:1], chunk=24)
     _, two = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:2], chunk=24)
     _, chunked = E.evaluate(cfg, spec, n=24, devices=jax.devices()[:2], chunk=8)
@@ -71,7 +72,7 @@ def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields(fam
     every scenario (replicated, not varying along the mesh axis), which the plant's custom VJP
     must accept."""
     cfg = _cfg(T=0.1)
-    sc = S.sample(S.split_key(0, "train"), S.load_spec(family), 8)
+    sc = S.sample(S.split_key(0, "train"), families.load_spec(family), 8)
     cost = lambda m: jnp.sum(m.ise, 0) + 1e-3 * jnp.sum(m.tv_rate, 0)  # noqa: E731
     vg = E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, tile=2, wrt=("gains", "wn"))
     val, g = vg(cfg, sc)
@@ -109,7 +110,7 @@ def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields(fam
 def test_checkpointed_gradient_memory_grows_as_the_square_root_of_the_horizon():
     """Four times the horizon: the segment-checkpointed gradient's temporaries grow about twice
     (sqrt 4), those of the gradient without checkpointing about four times."""
-    sc = S.sample(S.split_key(0, "train"), S.load_spec("paper"), 8)
+    sc = S.sample(S.split_key(0, "train"), families.load_spec("paper"), 8)
     cost = lambda m: jnp.sum(m.ise, 0)  # noqa: E731
 
     def temp_bytes(T, checkpoint):
@@ -123,7 +124,7 @@ def test_checkpointed_gradient_memory_grows_as_the_square_root_of_the_horizon():
 
 
 def test_batched_scenarios_equal_one_by_one_rollouts():
-    cfg, spec = _cfg(), S.load_spec("mixed")
+    cfg, spec = _cfg(), families.load_spec("mixed")
     sc, met = E.evaluate(cfg, spec, n=6, devices=jax.devices()[:2], chunk=6)
     f = jax.jit(lambda c, s: jaxsmc.rollout(S.apply(c, s), store=False).metrics)
     for i in (0, 5):

@@ -34,9 +34,10 @@ def test_the_chattering_windows_are_the_total_variation_per_second():
     r = LH.check(cfg, starts=1, window=10.0)
     assert r["zeta1_end"] is None and r["zeta1_at_window"] is None  # the PID has no adaptive gains
     # the same start, flown by hand: the first window's total variation of U2 + U3 over 10 s
+    from jaxsmc.batch import families
     from jaxsmc.batch import scenarios as S
 
-    spec = S.validate_spec({"rest": {"offset": [-1.0, 1.0]}, "paper": {"amplitude": [1.0, 1.0]}})
+    spec = families.validate_spec({"rest": {"offset": [-1.0, 1.0]}, "paper": {"amplitude": [1.0, 1.0]}})
     U = np.asarray(jaxsmc.simulate(S.apply(cfg, S.sample(S.split_key(0, "test"), spec, 1))).traj.U)[..., 0]
     w = round(10.0 / cfg.sim.dt)
     tv = np.abs(np.diff(U[:, 1])) + np.abs(np.diff(U[:, 2]))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import jaxsmc
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.control.pid import GAINS, CascadedPID
 from jaxsmc.sim.config import ConfigError, load, read_preset, validate
@@ -52,7 +53,7 @@ def test_batched_equals_one_by_one():
     """A batch of mixed scenarios (model mismatch, initial offsets, noise, gusts, ...) in one
     rollout gives each scenario's metrics of its own rollout; jax.vmap over the gains too."""
     cfg = _cfg(["sim.T=0.5"])
-    sc = S.sample(S.split_key(0, "test"), S.load_spec("mixed"), 4)
+    sc = S.sample(S.split_key(0, "test"), families.load_spec("mixed"), 4)
     f = jax.jit(lambda c, s: jaxsmc.rollout(S.apply(c, s), store=False).metrics)
     batched = f(cfg, sc)
     assert not np.any(np.asarray(batched.diverged))

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc.batch import scenarios as S
+from jaxsmc.batch import families
 from jaxsmc.cli import main
 from jaxsmc.robust import export as X
+from jaxsmc.robust import set_toml
 from jaxsmc.robust import sets as Z
 from jaxsmc.sim.config import ConfigError
 from jaxsmc.workflows import attack_job as AJ
@@ -19,15 +20,15 @@ AIRFRAME = {"tau_up": [0.5, 2.0], "km": [-0.2, 3.0], "delay": [0.0, 0.004]}
 
 def _set(**af):
     raw = {"disturbance": {"K": 1, "J": 0}, "model": {"mass": [0.0, 0.0]}, "airframe": {**AIRFRAME, **af}}
-    return Z.from_dict(raw)
+    return set_toml.from_dict(raw)
 
 
 def test_the_table_takes_the_family_defaults_and_round_trips():
     dset = _set()
     spec = dset.airframe_spec
-    assert list(spec) == list(S.FAMILIES["airframe"])  # every key, in the family's order
-    assert spec["tau_up"] == [0.5, 2.0] and spec["kf"] == S.FAMILIES["airframe"]["kf"][0]
-    assert Z.from_dict(dset.to_toml()).airframe == dset.airframe
+    assert list(spec) == list(families.FAMILIES["airframe"])  # every key, in the family's order
+    assert spec["tau_up"] == [0.5, 2.0] and spec["kf"] == families.FAMILIES["airframe"]["kf"][0]
+    assert set_toml.from_dict(dset.to_toml()).airframe == dset.airframe
     assert dset.box()[0]["airframe"].shape == (len(spec) + 2 + 5,)  # inertia 3, drag 6
     assert Z.DisturbanceSet().box()[0]["airframe"].shape == (0,)
 
@@ -101,8 +102,10 @@ def test_an_airframe_that_cannot_hover_or_has_no_rotors_is_one_line_exit_2(
 
 
 def test_rest_starts_are_offsets_from_the_reference_start_scaled_like_the_family():
-    dset = Z.from_dict({"disturbance": {"K": 1, "J": 0}, "initial": {"rest": True, "position": [-1.0, 1.0]}})
-    assert Z.from_dict(dset.to_toml()).rest
+    dset = set_toml.from_dict(
+        {"disturbance": {"K": 1, "J": 0}, "initial": {"rest": True, "position": [-1.0, 1.0]}}
+    )
+    assert set_toml.from_dict(dset.to_toml()).rest
     cfg = jaxsmc.build(jaxsmc.load("crazyflie"), np.float64)
     p = Z.sample(dset, jax.random.key(2), 8, np.float64)
     x0 = np.asarray(Z.apply(dset, cfg, p).x0)
@@ -112,4 +115,4 @@ def test_rest_starts_are_offsets_from_the_reference_start_scaled_like_the_family
     np.testing.assert_allclose(x0[[0, 2, 4]], start[:, None] + length * off[[0, 2, 4]], atol=1e-12)
     np.testing.assert_array_equal(x0[[1, 3, 5, 6, 7, 8, 9, 11]], 0.0)
     with pytest.raises(ConfigError, match="initial.rest: expected true or false"):
-        Z.from_dict({"initial": {"rest": 1}})
+        set_toml.from_dict({"initial": {"rest": 1}})

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxsmc.robust import set_toml
 from jaxsmc.robust import sets as Z
 from jaxsmc.sim.config import ConfigError
 
@@ -85,9 +86,9 @@ def test_unit_box_round_trip():
 
 
 def test_set_toml_round_trip_and_flags():
-    s = Z.from_dict(SET.to_toml())
+    s = set_toml.from_dict(SET.to_toml())
     assert s.D == SET.D and s.tau == pytest.approx(SET.tau) and s.K == 3 and s.J == 2
-    t = Z.with_flags(Z.DisturbanceSet(), D=2.0, omega=(1.0, 2.0))
+    t = set_toml.with_flags(Z.DisturbanceSet(), D=2.0, omega=(1.0, 2.0))
     assert t.D == (2.0,) * 6 and t.omega == (1.0, 2.0) and t.tau == pytest.approx(2.0 / 3.0)
     assert dataclasses.replace(t) == t
 
@@ -108,5 +109,5 @@ def test_set_toml_round_trip_and_flags():
 )
 def test_bad_sets_name_the_field(raw, needle):
     with pytest.raises(ConfigError, match=None) as err:
-        Z.from_dict(raw)
+        set_toml.from_dict(raw)
     assert needle in str(err.value)

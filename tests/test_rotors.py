@@ -221,9 +221,10 @@ def test_every_scenario_family_runs_on_every_airframe(preset):
     """One spec with every family on: scenarios scaled by the airframe's [scale] (rest offsets within
     length x the range, at rest and level), and finite metrics for every scenario that did not
     diverge (a divergence is flagged, not a NaN)."""
+    from jaxsmc.batch import families
     from jaxsmc.batch import scenarios as S
 
-    spec = S.validate_spec({fam: {} for fam in S.FAMILIES})
+    spec = families.validate_spec({fam: {} for fam in families.FAMILIES})
     cfg = jaxsmc.build(jaxsmc.load(preset, overrides=["sim.T=0.4"]))
     sc = S.sample(S.split_key(0, "test"), spec, 8)
     c = S.apply(cfg, sc)

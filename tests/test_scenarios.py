@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.sim.config import ConfigError
 
-ALL = {fam: {} for fam in S.FAMILIES}
+ALL = {fam: {} for fam in families.FAMILIES}
 
 
 def _flat(sc):
@@ -14,7 +15,7 @@ def _flat(sc):
 
 
 def test_same_key_same_batch_and_prefix_stability():
-    spec = S.validate_spec(ALL)
+    spec = families.validate_spec(ALL)
     a = _flat(S.sample(S.split_key(7, "train"), spec, 40))
     b = _flat(S.sample(S.split_key(7, "train"), spec, 40))
     c = _flat(S.sample(S.split_key(7, "train"), spec, 10, start=25))
@@ -26,26 +27,26 @@ def test_same_key_same_batch_and_prefix_stability():
 def test_next_batch_does_not_recompile():
     """A tuning draws a batch every few steps: the same spec and size must reuse the compiled
     sampler, for any key and start (a retrace cost 1.4 s a batch of 256)."""
-    spec = S.validate_spec(ALL)
+    spec = families.validate_spec(ALL)
     S.sample(S.split_key(0, "train"), spec, 16)
     sampler = S._sampler(S._freeze(spec))
     size = sampler._cache_size()
     for seed, start in ((0, 16), (3, 160)):
-        S.sample(S.split_key(seed, "val"), S.validate_spec(ALL), 16, start=start)
+        S.sample(S.split_key(seed, "val"), families.validate_spec(ALL), 16, start=start)
     assert sampler._cache_size() == size
 
 
 def test_known_values_do_not_drift():
     """The same seed gives the same numbers on every machine (threefry, float32 draws)."""
-    sc = S.sample(S.split_key(0, "test"), S.load_spec("paper"), 3)
+    sc = S.sample(S.split_key(0, "test"), families.load_spec("paper"), 3)
     amp = np.asarray(sc.paper["amplitude"])
-    again = np.asarray(S.sample(S.split_key(0, "test"), S.load_spec("paper"), 3).paper["amplitude"])
+    again = np.asarray(S.sample(S.split_key(0, "test"), families.load_spec("paper"), 3).paper["amplitude"])
     np.testing.assert_array_equal(amp, again)
     assert amp.dtype == np.float32 and np.all((amp >= 0.5) & (amp <= 2.0))
 
 
 def test_splits_are_disjoint():
-    spec = S.validate_spec(ALL)
+    spec = families.validate_spec(ALL)
     draws = {s: _flat(S.sample(S.split_key(3, s), spec, 200)) for s in S.SPLITS}
     seeds = {s: set(d["seed"].tolist()) for s, d in draws.items()}
     assert not (seeds["train"] & seeds["val"]) and not (seeds["train"] & seeds["test"])
@@ -56,7 +57,7 @@ def test_splits_are_disjoint():
 
 
 def test_sines_respect_assumption_2_bounds():
-    spec = S.validate_spec({"sines": {"K": 4, "D": [0.3, 0.8], "xi": [0.5, 1.0], "freq": [0.5, 8.0]}})
+    spec = families.validate_spec({"sines": {"K": 4, "D": [0.3, 0.8], "xi": [0.5, 1.0], "freq": [0.5, 8.0]}})
     sc = S.sample(S.split_key(1, "train"), spec, 300)
     amp, freq = np.asarray(sc.sines["amp"]), np.asarray(sc.sines["freq"])
     D, xi = np.asarray(sc.sines["D"]), np.asarray(sc.sines["xi"])
@@ -87,11 +88,11 @@ def test_sines_respect_assumption_2_bounds():
 )
 def test_bad_specs(spec, needle):
     with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace("[", r"\[")):
-        S.validate_spec(spec)
+        families.validate_spec(spec)
 
 
 def test_bad_count_and_split():
     with pytest.raises(ConfigError, match="must be positive"):
-        S.sample(S.split_key(0, "test"), S.load_spec("paper"), 0)
+        S.sample(S.split_key(0, "test"), families.load_spec("paper"), 0)
     with pytest.raises(ConfigError, match="unknown split 'dev'"):
         S.split_key(0, "dev")

@@ -7,7 +7,7 @@ import pytest
 
 import jaxsmc
 from jaxsmc.batch import evaluate as E
-from jaxsmc.batch import scenarios as S
+from jaxsmc.batch import families
 from jaxsmc.batch import summary as SM
 from jaxsmc.sim.metrics import Metrics
 
@@ -20,7 +20,7 @@ def test_divergence_is_counted_and_excluded():
     """Offsets on the preset's already large initial attitude make some ITSMC scenarios diverge:
     they are counted, listed and enter no statistic."""
     cfg = _cfg(T=1.0)
-    spec = S.validate_spec({"paper": {}, "initial": {}})
+    spec = families.validate_spec({"paper": {}, "initial": {}})
     sc, met = E.evaluate(cfg, spec, n=32, devices=jax.devices()[:2], chunk=32)
     div = np.asarray(met.diverged)
     assert 0 < div.sum() < div.size

@@ -16,6 +16,7 @@ import pytest
 from tiny_tuning import ES_MINMAX, tiny
 
 import jaxsmc
+from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.control import surrogates
 from jaxsmc.sim.config import ConfigError
@@ -151,7 +152,8 @@ def test_smooth_gradient_matches_central_differences():
 
 
 @pytest.mark.parametrize(
-    "family", [f if f == "mixed" else pytest.param(f, marks=pytest.mark.slow) for f in ["mixed", *S.FAMILIES]]
+    "family",
+    [f if f == "mixed" else pytest.param(f, marks=pytest.mark.slow) for f in ["mixed", *families.FAMILIES]],
 )
 def test_surrogate_gradients_finite_for_every_family(family):
     """The straight-through forward pass is the exact controller's: at the starting gains on the

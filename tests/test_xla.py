@@ -48,10 +48,11 @@ def test_plant_backward_pass_equals_autodiff_of_eq1(paper_raw):
     single unbatched scenario with a spinning rotor (Omega_r != 0)."""
     import dataclasses
 
+    from jaxsmc.batch import families
     from jaxsmc.batch import scenarios as S
 
     cfg = jaxsmc.build(paper_raw, np.float64)
-    batched = S.apply(cfg, S.sample(S.split_key(0, "test"), S.load_spec("model"), 5)).plant
+    batched = S.apply(cfg, S.sample(S.split_key(0, "test"), families.load_spec("model"), 5)).plant
     single = dataclasses.replace(cfg.plant, Omega_r=jnp.asarray(30.0, jnp.float64))
     rng = np.random.default_rng(0)
     for p, batch in ((batched, (5,)), (single, ())):

@@ -53,14 +53,14 @@ def rows(preset: str, tuned: str, pid: str | None) -> list[tuple[str, list, str 
 
 def measure(preset: str, over: list, gains: str | None, n: int, T: float, seed: int) -> dict:
     import jaxsmc
-    from jaxsmc.batch import scenarios as S
+    from jaxsmc.batch import families
     from jaxsmc.sim import config as C
     from jaxsmc.sim.gains_file import apply_gains_file
 
     # the overrides first (a controller.kind resets the gains), then the gains file
     raw = C.apply_overrides(C.read_preset(preset), [f"sim.T={T}", *over])
     raw = C.validate(apply_gains_file(raw, gains) if gains else raw)
-    _, m = E.evaluate(jaxsmc.build(raw), S.load_spec("rest"), n=n, seed=seed, split="test")
+    _, m = E.evaluate(jaxsmc.build(raw), families.load_spec("rest"), n=n, seed=seed, split="test")
     ok = ~np.asarray(m.diverged)
     itae = np.asarray(m.itae)[:3].sum(0)[ok]
     rmse = np.sqrt((np.asarray(m.rmse)[:3] ** 2).sum(0))[ok]

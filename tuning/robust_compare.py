@@ -166,7 +166,7 @@ def main(argv=None):
 
     from jaxsmc.io import atomic_write
     from jaxsmc.robust import attack as A
-    from jaxsmc.robust import sets as Z
+    from jaxsmc.robust import set_toml
     from jaxsmc.tuner import reparam as R
     from jaxsmc.tuner.config import validate
     from jaxsmc.tuner.loop import train
@@ -176,7 +176,7 @@ def main(argv=None):
     from jaxsmc.workflows.attack_job import nominal_scale
 
     out = Path(args.out)
-    dset = Z.load_set(str(HERE / "robust_set.toml"))
+    dset = set_toml.load_set(str(HERE / "robust_set.toml"))
     tuned, runs, wall = {}, {}, {}  # tuned: name -> (the run, its gains u: run.params say which)
     plan = [(m, m) for m in args.modes]
     if not args.cold:

@@ -38,11 +38,11 @@ REST = {"rest": {"offset": [-1.0, 1.0]}, "paper": {"amplitude": [0.0, 1.0]}}
 def measure(preset: str, over: list, gains: str | None, spec: dict, n: int, T: float, seed: int) -> dict:
     import jaxsmc
     from jaxsmc.batch import evaluate as E
-    from jaxsmc.batch import scenarios as S
+    from jaxsmc.batch import families
 
     raw = jaxsmc.load(preset, overrides=[*over, f"sim.T={T}"], gains_file=gains or None)
-    spec = S.validate_spec(spec)
-    S.check_airframe(spec, raw)
+    spec = families.validate_spec(spec)
+    families.check_airframe(spec, raw)
     _, m = E.evaluate(jaxsmc.build(raw), spec, n=n, seed=seed, split="test")
     ok = ~np.asarray(m.diverged)
     mean = lambda v: float(np.mean(v[ok])) if ok.any() else float("nan")  # noqa: E731
@@ -58,7 +58,7 @@ def attack(preset: str, over: list, gains: str | None, bounds: str, budget: int,
     import tempfile
 
     import jaxsmc
-    from jaxsmc.robust import sets as Z
+    from jaxsmc.robust import set_toml
     from jaxsmc.workflows import attack_job as AJ
 
     raw = jaxsmc.load(preset, overrides=over, gains_file=gains or None)
@@ -66,7 +66,7 @@ def attack(preset: str, over: list, gains: str | None, bounds: str, budget: int,
         res = AJ.run_attack(
             raw,
             out,
-            dset=Z.load_set(bounds),
+            dset=set_toml.load_set(bounds),
             cost="divergence",
             methods=("gradient",),
             budget=budget,
@@ -89,8 +89,8 @@ def _row(text: str) -> tuple[str, list[str], str]:
 def main(argv=None):
     import jaxsmc
     from jaxsmc.batch import evaluate as E
+    from jaxsmc.batch import families
     from jaxsmc.batch import long_horizon as LH
-    from jaxsmc.batch import scenarios as S
 
     E.configure_cpu_devices()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -109,9 +109,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     tests = [("nominal", REST, [])]
     if a.family:
-        tests.append(("family", S.load_spec(a.family), []))
+        tests.append(("family", families.load_spec(a.family), []))
     if a.heldout:
-        tests.append(("held-out", S.load_spec(a.heldout), []))
+        tests.append(("held-out", families.load_spec(a.heldout), []))
     if a.identified:
         tests.append(("identified", REST, a.identified.split(";")))
     head = " | ".join(f"{t} fail | {t} ITAE | {t} chatter | {t} sat" for t, _, _ in tests)

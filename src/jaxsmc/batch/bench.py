@@ -19,9 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..sim.config import ConfigError, build
+from ..sim.built import build
+from ..sim.config import ConfigError
 from ..sim.rollout import segment_length
 from . import evaluate as E
+from . import families
 from . import scenarios as S
 
 
@@ -70,7 +72,7 @@ def run(
         )
     seg = segment or segment_length(steps)
     rows = []
-    spec = S.load_spec("paper")
+    spec = families.load_spec("paper")
     # restored after: the precision is a process-wide switch
     x64 = bool(jax.dtypes.canonicalize_dtype(np.float64) == np.float64)
     try:

@@ -33,7 +33,8 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ..sim.adjoint import checkpointed
-from ..sim.config import Config, ConfigError
+from ..sim.built import Config
+from ..sim.config import ConfigError
 from ..sim.metrics import Metrics
 from ..sim.rollout import init_carry, rollout, vary_like
 from . import scenarios as S

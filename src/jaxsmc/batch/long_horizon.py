@@ -25,8 +25,10 @@ import functools
 import jax
 import numpy as np
 
-from ..sim.config import Config, ConfigError
+from ..sim.built import Config
+from ..sim.config import ConfigError
 from ..sim.rollout import rollout
+from . import families
 from . import scenarios as S
 
 WINDOW = 10.0
@@ -46,7 +48,7 @@ def check(cfg: Config, starts: int = 8, seed: int = 0, window: float = WINDOW) -
         raise ConfigError(f"long-horizon check: horizon {T:g} s must be at least {2 * window:g} s")
     if starts < 1:
         raise ConfigError(f"long-horizon check: starts must be positive, got {starts}")
-    spec = S.validate_spec({"rest": {"offset": [-1.0, 1.0]}, "paper": {"amplitude": [1.0, 1.0]}})
+    spec = families.validate_spec({"rest": {"offset": [-1.0, 1.0]}, "paper": {"amplitude": [1.0, 1.0]}})
     batch = S.apply(cfg, S.sample(S.split_key(seed, "test"), spec, starts))
     res = _stored(batch)
     U = np.asarray(res.traj.U)  # (n, m, B)

@@ -245,10 +245,10 @@ def cmd_replay(args):
 def attack_set(args):
     """The disturbance set of ``jaxsmc attack``: ``--bounds`` (or the defaults) with the bound
     flags on top."""
-    from ..robust import sets
+    from ..robust import set_toml
 
-    return sets.with_flags(
-        sets.load_set(args.bounds),
+    return set_toml.with_flags(
+        set_toml.load_set(args.bounds),
         D=args.D,
         D_rate=args.D_rate,
         omega=None if args.omega is None else tuple(args.omega),

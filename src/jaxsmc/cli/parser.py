@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from .._version import __version__
+from ..distributed.cluster import add_cluster_flags
 from ..sim.config import SURFACES
 from . import commands as C
 
@@ -83,40 +84,7 @@ def distributed_options() -> _Parser:
     on a mesh (``parents=[distributed_options()]``; the command then reads ``args.distributed``)."""
     p = _Parser(add_help=False)
     g = p.add_argument_group("several processes (docs/sharding.md; jaxsmc launch starts them on one machine)")
-    g.add_argument(
-        "--distributed",
-        action="store_true",
-        help="run as one of several processes forming one mesh; process 0 writes the outputs",
-    )
-    g.add_argument(
-        "--coordinator",
-        metavar="HOST:PORT",
-        default=None,
-        help="process 0's address and a free port (default: JAX_COORDINATOR_ADDRESS; "
-        "under SLURM or Open MPI, derived by JAX)",
-    )
-    g.add_argument(
-        "--num-processes",
-        type=int,
-        default=None,
-        metavar="N",
-        help="processes in the run (default: JAX_NUM_PROCESSES, SLURM_NTASKS or OMPI_COMM_WORLD_SIZE)",
-    )
-    g.add_argument(
-        "--process-id",
-        type=int,
-        default=None,
-        metavar="I",
-        help="this process, 0..N-1 (default: JAX_PROCESS_ID, SLURM_PROCID or OMPI_COMM_WORLD_RANK)",
-    )
-    g.add_argument(
-        "--dist-timeout",
-        type=int,
-        default=None,
-        metavar="S",
-        help="seconds to wait for every process to connect; a process silent this long counts as "
-        "dead (default 300)",
-    )
+    add_cluster_flags(g)
     return p
 
 

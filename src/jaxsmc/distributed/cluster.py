@@ -26,6 +26,47 @@ from ..sim.config import ConfigError
 
 DEFAULT_TIMEOUT = 300  # s: JAX's own initialization timeout
 
+
+def add_cluster_flags(parser) -> None:
+    """The flags of a run on several processes, added to ``parser`` (an ``argparse`` parser or
+    argument group): ``--distributed``, the cluster's ``--coordinator``, ``--num-processes``,
+    ``--process-id`` (:func:`resolve` reads them) and ``--dist-timeout``."""
+    parser.add_argument(
+        "--distributed",
+        action="store_true",
+        help="run as one of several processes forming one mesh; process 0 writes the outputs",
+    )
+    parser.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        default=None,
+        help="process 0's address and a free port (default: JAX_COORDINATOR_ADDRESS; "
+        "under SLURM or Open MPI, derived by JAX)",
+    )
+    parser.add_argument(
+        "--num-processes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes in the run (default: JAX_NUM_PROCESSES, SLURM_NTASKS or OMPI_COMM_WORLD_SIZE)",
+    )
+    parser.add_argument(
+        "--process-id",
+        type=int,
+        default=None,
+        metavar="I",
+        help="this process, 0..N-1 (default: JAX_PROCESS_ID, SLURM_PROCID or OMPI_COMM_WORLD_RANK)",
+    )
+    parser.add_argument(
+        "--dist-timeout",
+        type=int,
+        default=None,
+        metavar="S",
+        help="seconds to wait for every process to connect; a process silent this long counts as "
+        "dead (default 300)",
+    )
+
+
 # (name of the source, its variable of the process count, of the process id)
 _SOURCES = (
     ("JAX_* environment", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID"),

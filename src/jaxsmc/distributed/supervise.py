@@ -28,7 +28,7 @@ import subprocess
 import sys
 
 from ..sim.config import ConfigError
-from .cluster import resolve
+from .cluster import add_cluster_flags, resolve
 
 CHILD = "JAXSMC_SUPERVISED"
 """Set in the child's environment: it runs the command itself."""
@@ -52,8 +52,7 @@ def supervised() -> bool:
 def _where(argv: list[str]) -> str:
     """``process I of N: `` of ``argv``'s cluster ('' where it does not resolve)."""
     p = argparse.ArgumentParser(add_help=False)
-    for flag, kind in (("--coordinator", str), ("--num-processes", int), ("--process-id", int)):
-        p.add_argument(flag, type=kind)
+    add_cluster_flags(p)
     try:
         a, _ = p.parse_known_args(argv)
         c = resolve(a.coordinator, a.num_processes, a.process_id)

@@ -37,7 +37,7 @@ from ..control import references
 from ..control.smc import ControllerParams, ControllerState
 from ..dynamics import rotors as R
 from ..io import atomic_write
-from ..sim.config import Config, build
+from ..sim.built import Config, build
 
 SURFACES = ("itsmc", "lsmc", "tsmc")
 SWITCHING = ("adaptive_st", "adaptive_st_proj")

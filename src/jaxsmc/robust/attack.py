@@ -36,7 +36,7 @@ from .._schema import ConfigError
 from ..batch import evaluate as E
 from ..control import surrogates
 from ..sim.adjoint import checkpointed
-from ..sim.config import Config
+from ..sim.built import Config
 from ..sim.rollout import rollout, vary_like
 from . import costs as C
 from . import sets as Z

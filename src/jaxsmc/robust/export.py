@@ -34,6 +34,7 @@ from .._schema import ConfigError
 from .._version import __version__
 from ..io import toml_dumps
 from ..sim.config import read_toml, validate
+from . import set_toml
 from . import sets as Z
 
 FORMULA = (
@@ -111,7 +112,7 @@ def read(path: str | Path) -> dict:
     for sec in ("meta", "cost", "disturbance", "model", "initial", "noise", "set", "config"):
         if sec not in t:
             raise ConfigError(f"scenario file {str(path)!r}: no [{sec}] table (not a jaxsmc attack scenario)")
-    dset = Z.from_dict(t["set"])
+    dset = set_toml.from_dict(t["set"])
     dtype = np.float64 if t["meta"]["dtype"] == "float64" else np.float32
     d = t["disturbance"]
     rows = lambda key: np.asarray([d[ch][key] for ch in Z.CHANNELS], np.float64)  # noqa: E731

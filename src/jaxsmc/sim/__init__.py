@@ -1,7 +1,8 @@
 """One closed-loop run: configuration, integrators, the rollout and its metrics."""
 
-from . import config, integrators, metrics, rollout
-from .config import Config, ConfigError, SimSettings, build, load
+from . import built, config, integrators, metrics, rollout
+from .built import Config, SimSettings, build
+from .config import ConfigError, load
 from .metrics import Metrics
 from .rollout import Result, Trajectory, simulate
 
@@ -13,6 +14,7 @@ __all__ = [
     "SimSettings",
     "Trajectory",
     "build",
+    "built",
     "config",
     "integrators",
     "load",

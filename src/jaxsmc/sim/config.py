@@ -4,7 +4,8 @@ A raw configuration is a nested ``dict`` of sections (``plant``, ``sim``, ``refe
 ``disturbance``, ``command_filter``, ``controller``, ``gains``, ``metrics``). :func:`load` reads a
 preset or file, applies ``--set``-style overrides and a gains file, and validates every field against
 :data:`SCHEMA` (names, types, lengths, ranges), raising :class:`ConfigError` with the dotted field
-name. :func:`build` turns a validated dict into a :class:`Config` pytree in float32 or float64.
+name. :func:`jaxsmc.sim.built.build` turns a validated dict into a
+:class:`~jaxsmc.sim.built.Config` pytree in float32 or float64.
 
 Preset values are data: ``presets/<name>.toml``. The ``paper`` preset is the project's reading of
 the source paper (``shared/SPEC.md``); its choices marked *(reading)* are documented in the file.
@@ -20,34 +21,22 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import jax
-import numpy as np
-
 from .. import registry
-from .._pytree import Array, pytree_dataclass
 from .._schema import ConfigError, Field, check_value
 from .._schema import any_real as _any
 from .._schema import nonneg as _nonneg
 from .._schema import pos as _pos
-from ..control import references
 from ..control import smc as _smc  # noqa: F401  (registers the built-in controllers)
-from ..control.gains import Gains
 from ..control.references import REFERENCE_DEFAULTS, REFERENCE_FIELDS
-from ..control.surrogates import EXACT, Ops
 from ..dynamics import actuators as _actuators  # noqa: F401  (registers the built-in actuators)
-from ..dynamics import disturbances
 from ..dynamics import plant as _plant  # noqa: F401  (registers the built-in plants)
 from .integrators import INTEGRATORS
-from .metrics import MetricParams
 
 __all__ = [
-    "Config",
     "ConfigError",
     "Field",
     "SECTIONS",
-    "SimSettings",
     "apply_overrides",
-    "build",
     "check_value",
     "gain_specs",
     "load",
@@ -400,118 +389,3 @@ def load(
     if gains_file is not None:
         check_gains_meta(raw, gains_file, strict)
     return raw
-
-
-@pytree_dataclass
-class ScenarioScale:
-    """How scenario families scale to an airframe (``[scale]``, :mod:`jaxsmc.batch.scenarios`):
-    position offsets by ``length``, translational disturbances by ``accel``, attitude
-    disturbances by ``ang_accel`` (all 1 in the paper preset)."""
-
-    length: Array | float
-    accel: Array | float
-    ang_accel: Array | float
-
-
-@dataclasses.dataclass(frozen=True)
-class SimSettings:
-    """Static simulation settings: controller sample period ``dt`` (s), number of samples
-    ``n_steps``, integrator name, plant steps per sample ``substeps`` (the plant integrates with
-    ``dt / substeps``, the command held), the measurement ``delay`` in samples and the
-    ``tilt_bound`` (degrees; 0: none) past which a rollout counts as diverged."""
-
-    dt: float
-    n_steps: int
-    integrator: str = "rk4"
-    substeps: int = 1
-    delay: int = 0
-    tilt_bound: float = 0.0
-    sensing_delay_max: float = 0.0  # s: the largest per-scenario Config.sensing_delay (a family's bound)
-
-    @property
-    def T(self) -> float:
-        return self.dt * self.n_steps
-
-
-@pytree_dataclass(static=("sim", "controller", "model", "actuator", "ops"))
-class Config:
-    """Everything a rollout needs: the stages (static objects) and their parameters (leaves).
-
-    Stages: ``controller`` (:mod:`jaxsmc.control.base`), ``model`` the plant
-    (:mod:`jaxsmc.dynamics.plant`), ``actuator`` (:mod:`jaxsmc.dynamics.actuators`). Leaves:
-    ``plant`` the true plant's parameters; ``nominal`` (defaults to ``plant``) the model the
-    controller uses; ``actuator_params`` the true actuator's and ``nominal_actuator`` (defaults
-    to ``actuator_params``) what the controller's limits assume; ``gains`` the controller's
-    gains; ``wn`` the command-filter frequency; ``x0``, ``reference``, ``disturbance``,
-    ``metrics``, ``divergence_bound``;
-    ``noise`` (a :class:`~jaxsmc.dynamics.disturbances.MeasurementNoise` or None) corrupts what
-    the controller sees; ``sensing_delay`` (s, per scenario, or None; at most
-    ``sim.sensing_delay_max``) delays it on top of ``sim.delay``. Static: ``sim``; ``ops``
-    chooses exact laws or differentiable surrogates (:mod:`jaxsmc.control.surrogates`). How a
-    rollout is differentiated is not part of the config: it is the ``adjoint`` passed to
-    :func:`~jaxsmc.sim.rollout.rollout`.
-    """
-
-    plant: Any
-    gains: Gains
-    wn: Array
-    x0: Array
-    reference: Any
-    disturbance: Any
-    metrics: MetricParams
-    divergence_bound: Array
-    sim: SimSettings
-    controller: Any
-    model: Any = _plant.Quadrotor()
-    actuator: Any = _actuators.Ideal()
-    actuator_params: Any = ()
-    nominal: Any = None
-    nominal_actuator: Any = None
-    noise: Any = None
-    sensing_delay: Any = None
-    scale: ScenarioScale = ScenarioScale(1.0, 1.0, 1.0)
-    ops: Ops = EXACT
-
-    @property
-    def surface(self) -> str | None:
-        """The sliding surface's name (None for a controller without one)."""
-        return self.controller.surface
-
-    def controller_params(self):
-        """What the controller knows (its ``params(cfg)``)."""
-        return self.controller.params(self)
-
-
-def build(raw: dict, dtype=None) -> Config:
-    """Build a :class:`Config` from a validated raw dict, with leaves of ``dtype`` (default: float64
-    when x64 is enabled, else float32)."""
-    if dtype is None:
-        dtype = np.float64 if jax.dtypes.canonicalize_dtype(np.float64) == np.float64 else np.float32
-    arr = lambda v: np.asarray(v, dtype=dtype)  # noqa: E731
-    p, s, r = raw["plant"], raw["sim"], raw["reference"]
-    ref_cls = references.REFERENCES[r["kind"]]
-    actuator = _stage(raw, "actuator")
-    model = _stage(raw, "plant")
-    return Config(
-        plant=model.build_params(p, dtype),
-        gains=Gains({k: arr(v) for k, v in raw["gains"].items()}),
-        wn=arr(raw["command_filter"]["wn"]),
-        x0=arr(s["x0"]),
-        reference=ref_cls(**{k: arr(v) for k, v in r.items() if k != "kind"}),
-        disturbance=disturbances.Sine(**{k: arr(v) for k, v in raw["disturbance"].items()}),
-        metrics=MetricParams(**{k: arr(v) for k, v in raw["metrics"].items()}),
-        divergence_bound=arr(s["divergence_bound"]),
-        sim=SimSettings(
-            dt=s["dt"],
-            n_steps=round(s["T"] / s["dt"]),
-            integrator=s["integrator"],
-            substeps=substeps(s),
-            delay=s["delay"],
-            tilt_bound=s["tilt_bound"],
-        ),
-        controller=_stage(raw, "controller").from_config(raw["controller"]),
-        model=model,
-        actuator=actuator.from_config(raw["actuator"]),
-        scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),
-        actuator_params=actuator.build_params(raw["actuator"], dtype),
-    )

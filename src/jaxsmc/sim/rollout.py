@@ -49,7 +49,7 @@ from ..contracts import ControlOutput, no_adaptive_gains
 from ..dynamics.plant import tracked_rows
 from . import metrics as M
 from .adjoint import Direct, segment_length
-from .config import Config
+from .built import Config
 from .integrators import INTEGRATORS
 
 __all__ = [

@@ -34,7 +34,7 @@ import tomllib
 from importlib import resources
 from typing import Any
 
-from ..batch import scenarios as S
+from ..batch import families
 from ..batch.long_horizon import WINDOW as LONG_WINDOW
 from ..control import surrogates
 from ..sim.config import ConfigError, gain_specs, load
@@ -285,10 +285,10 @@ def validate(raw: dict) -> dict:
             f"robust.attack_steps = {r['attack_starts'] * r['attack_steps']} points, got {r['pool']}"
         )
     if r["mode"] == "minmax" or r["select"] == "attack":
-        from ..robust.sets import load_set
+        from ..robust.set_toml import load_set
 
         load_set(r["set"] or None)
-    S.check_airframe(S.load_spec(sc["family"]), base_raw(out))
+    families.check_airframe(families.load_spec(sc["family"]), base_raw(out))
     return out
 
 

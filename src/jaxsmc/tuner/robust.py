@@ -44,6 +44,7 @@ import numpy as np
 from ..batch import evaluate as E
 from ..robust import attack as A
 from ..robust import costs as C
+from ..robust import set_toml
 from ..robust import sets as Z
 from . import reparam as R
 from .cost import make_cost
@@ -101,7 +102,7 @@ def pool(run) -> Pool:
     """The run's pool (made on first use)."""
     if "pool" not in run._evals:
         r = run.tc["robust"]
-        dset = Z.load_set(r["set"] or None)
+        dset = set_toml.load_set(r["set"] or None)
         T = run.horizon(0)
         cfg = run.cfg(T, train=True)
         n = run.pad(r["pool"])
@@ -141,7 +142,7 @@ def val_worst(run, u) -> float:
     T = tc["eval"]["T"]
     if "val_attack" not in run._evals:
         norm = run.norm("val", tc["scenarios"]["val"], T)
-        fn, dset = _named_cost(run, make_cost(tc, norm)), Z.load_set(r["set"] or None)
+        fn, dset = _named_cost(run, make_cost(tc, norm)), set_toml.load_set(r["set"] or None)
         run._evals["val_attack"] = A.Context(
             run.cfg(T), dset, fn, _scale(norm, T), run.devices, run.pad(r["val_starts"])
         )

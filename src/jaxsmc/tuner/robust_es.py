@@ -58,6 +58,7 @@ import numpy as np
 
 from ..io import write_npz
 from ..robust import attack as A
+from ..robust import set_toml
 from ..robust import sets as Z
 from . import reparam as R
 from .cost import better, make_cost
@@ -122,7 +123,7 @@ class _Problem:
         tc, r = run.tc, run.tc["robust"]
         self.run, self.T = run, tc["eval"]["T"]
         self.cfg = run.cfg(self.T)
-        dset = Z.load_set(r["set"] or None)
+        dset = set_toml.load_set(r["set"] or None)
         norm = run.norm("val", tc["scenarios"]["val"], self.T)
         cost, scale = _named_cost(run, make_cost(tc, norm)), _scale(norm, self.T)
         self.size = run.pad(r["pool"])

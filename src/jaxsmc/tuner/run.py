@@ -16,10 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..batch import evaluate as E
+from ..batch import families
 from ..batch import scenarios as S
 from ..control import surrogates
 from ..sim.adjoint import ForwardMode
-from ..sim.config import build
+from ..sim.built import build
 from ..sim.metrics import Metrics
 from ..sim.rollout import rollout
 from . import reparam as R
@@ -50,7 +51,7 @@ class Run:
         tc = self.tc
         self.params = tuned_params(tc)
         self.controller = controller_name(tc)
-        self.spec = S.load_spec(tc["scenarios"]["family"])
+        self.spec = families.load_spec(tc["scenarios"]["family"])
         seed = tc["scenarios"]["seed"]
         self.keys = {s: S.split_key(seed, s) for s in S.SPLITS}
         self._cfgs, self._grads, self._evals, self._norms = {}, {}, {}, {}

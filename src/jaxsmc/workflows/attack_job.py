@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ..batch import scenarios as S
+from ..batch import families
 from ..batch.evaluate import select_devices
 from ..distributed import is_writer, share
 from ..io import atomic_write, toml_dumps, write_json, write_npz
@@ -27,7 +27,8 @@ from ..robust import attack as A
 from ..robust import costs as C
 from ..robust import export as X
 from ..robust import sets as Z
-from ..sim.config import ConfigError, build, read_toml
+from ..sim.built import build
+from ..sim.config import ConfigError, read_toml
 from ..sim.rollout import rollout, simulate
 from . import experiment
 
@@ -171,7 +172,7 @@ def run_attack(
         raise ConfigError(f"--keep {keep}: must be at least 1")
     A.check_budget(budget, starts)
     if dset.airframe:  # every draw must hover, on a rotor airframe
-        S.check_airframe({"airframe": dset.airframe_spec}, raw)
+        families.check_airframe({"airframe": dset.airframe_spec}, raw)
     devs = select_devices(devices)
     out = Path(out)
     cfg = build(raw)

@@ -12,12 +12,14 @@ from typing import Any
 import numpy as np
 
 from ..batch import evaluate as E
+from ..batch import families
 from ..batch import long_horizon as LH
 from ..batch import scenarios as S
 from ..batch import summary as SM
 from ..distributed import is_writer, share
 from ..io import atomic_write, write_json, write_npz
-from ..sim.config import ConfigError, build
+from ..sim.built import build
+from ..sim.config import ConfigError
 from ..sim.metrics import Metrics
 from . import experiment
 
@@ -72,8 +74,8 @@ def run_evaluate(
     ``paths``; an interrupt raises :class:`EvaluationInterrupted`. In a run of several processes
     (:mod:`jaxsmc.distributed`) every process computes its share of every chunk and gets the same
     summary; process 0 alone reads and writes ``out``."""
-    spec = S.load_spec(family)
-    S.check_airframe(spec, raw)
+    spec = families.load_spec(family)
+    families.check_airframe(spec, raw)
     if scenarios < 1:
         raise ConfigError(f"--scenarios must be positive, got {scenarios}")
     key = S.split_key(seed, split)  # validates the split name

@@ -20,7 +20,7 @@ from ..batch.scenarios import apply
 from ..control import references
 from ..io import atomic_write, metrics_dict
 from ..sim import config
-from ..sim.config import build
+from ..sim.built import build
 from ..sim.metrics import ERROR_CHANNELS, INPUT_CHANNELS
 from ..sim.rollout import rollout, simulate
 
