@@ -2,10 +2,7 @@
 what is missing, entry points that fail naming their package."""
 
 from pathlib import Path
-from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -187,36 +184,10 @@ def test_a_bad_plugin_file_is_one_line_exit_2_and_writes_nothing(tmp_path):
         assert not out.exists()
 
 
-class _FixedSTState(NamedTuple):
-    v: jax.Array
-
-
-class _FixedST(SwitchingLaw):
-    """Super-twisting with fixed gains: a law without adaptive gains."""
-
-    name = "fixed_st_test"
-    GAINS = {
-        "k1_fst": GainSpec(pos(6), (0.1, 100.0), 5.0, doc="k1"),
-        "k2_fst": GainSpec(pos(6), (0.1, 100.0), 2.0, doc="k2"),
-    }
-
-    @staticmethod
-    def init(gains):
-        return _FixedSTState(v=jnp.zeros_like(gains.k1_fst))
-
-    @staticmethod
-    def output(S, st, gains, ops):
-        return -gains.k1_fst * ops.sig(S, 0.5) + st.v
-
-    @staticmethod
-    def deriv(S, st, gains, ops):
-        return _FixedSTState(v=-gains.k2_fst * ops.sign(S))
-
-
 def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
-    registry.register_switching(_FixedST(), replace=True)
+    registry.load_plugin_file(PLUGIN.parent / "fixed_st.py")
     try:
-        raw = jaxsmc.load("paper", overrides=["controller.switching=fixed_st_test", "sim.T=0.5"])
+        raw = jaxsmc.load("paper", overrides=["controller.switching=fixed_st", "sim.T=0.5"])
         res = jaxsmc.simulate(jaxsmc.build(raw, np.float64))
         assert res.traj.zeta1 is None and "zeta1" not in res.traj.signals
         assert np.all(np.asarray(res.metrics.zeta1_end) == 0.0)
@@ -227,7 +198,7 @@ def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
                 [
                     "simulate",
                     "--set",
-                    "controller.switching=fixed_st_test",
+                    "controller.switching=fixed_st",
                     "--set",
                     "sim.T=0.5",
                     "--out",
@@ -238,7 +209,7 @@ def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
         )
         assert "zeta1" not in np.load(out / "trajectory.npz").files
     finally:
-        registry.SWITCHING.pop("fixed_st_test", None)
+        registry.SWITCHING.pop("fixed_st", None)
 
 
 def test_a_plugin_that_does_not_derive_from_its_contract_is_named():

@@ -191,7 +191,8 @@ def validate(raw: dict) -> dict:
         out[section] = {}
         for key, spec in fields.items():
             if key not in given:
-                raise ConfigError(f"{section}.{key}: missing (expected {spec.describe()})")
+                whose = f"; {_gain_owner(view, key)} declares no default" if section == "gains" else ""
+                raise ConfigError(f"{section}.{key}: missing (expected {spec.describe()}){whose}")
             out[section][key] = check_value(f"{section}.{key}", spec, given[key])
     dt, T = out["sim"]["dt"], out["sim"]["T"]
     n = round(T / dt)
@@ -209,6 +210,15 @@ def validate(raw: dict) -> dict:
     return out
 
 
+def _gain_owner(raw: dict, gain: str) -> str:
+    """The stage a gain of ``raw``'s controller belongs to, for an error (``switching law 'x'``)."""
+    for what, table in (("sliding surface", registry.SURFACES), ("switching law", registry.SWITCHING)):
+        for stage in table.values():
+            if gain in stage.GAINS:
+                return f"{what} {stage.name!r}"
+    return f"controller {_kind(raw, 'controller')!r}"
+
+
 _SAID: set = set()
 
 
@@ -217,12 +227,21 @@ def _drop_unselected_gains(given: dict, fields: dict) -> dict:
     selects (a preset's ``zeta1_max`` after ``controller.switching = "adaptive_st"``), said once
     on stderr; any other unknown key stays, for the unknown-key error (a sliding-mode gain on a
     PID config among them)."""
-    owners = {g: o.name for o in registry.SWITCHING.values() for g in o.GAINS}
-    if not any(k in owners for k in fields):  # the controller has no switching law: nothing to swap
+    laws = list(registry.SWITCHING.values())
+    owned = {g for law in laws for g in law.GAINS}
+    if not any(k in owned for k in fields):  # the controller has no switching law: nothing to swap
         return given
-    dropped = sorted(k for k in given if k not in fields and k in owners)
+    dropped = sorted(k for k in given if k not in fields and k in owned)
     if dropped:
-        _say_once(f"note: gains {', '.join(dropped)} dropped: {owners[dropped[0]]!r} is not selected")
+        # the law they came from: the smallest one that has every dropped gain (a law extending
+        # another shares its gains), else the owner of the first
+        whole = [law for law in laws if set(dropped) <= set(law.GAINS)]
+        law = (
+            min(whole, key=lambda w: len(w.GAINS))
+            if whole
+            else next(w for w in laws if dropped[0] in w.GAINS)
+        )
+        _say_once(f"note: gains {', '.join(dropped)} dropped: {law.name!r} is not selected")
     return {k: v for k, v in given.items() if k not in dropped}
 
 
