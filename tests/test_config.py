@@ -120,3 +120,15 @@ def test_a_gains_file_knows_its_controller_and_airframe(tmp_path, capsys):
     assert (
         jaxsmc.load("crazyflie", gains_file=p, overrides=["controller.kind=pid"])["gains"]["kp"] == [1.0] * 6
     )
+
+
+def test_the_termination_bounds_have_a_section_of_their_own():
+    """``[termination]``: optional (defaults 1e4 and no tilt check), and the keys' old place in
+    ``[sim]`` is an error that names where they went."""
+    raw = jaxsmc.load("paper")
+    assert raw["termination"] == {"divergence_bound": 1.0e4, "tilt_bound": 0.0}
+    assert jaxsmc.load("crazyflie")["termination"]["tilt_bound"] == 90.0
+    bare = {k: v for k, v in raw.items() if k != "termination"}
+    assert validate(bare)["termination"] == raw["termination"]
+    with pytest.raises(ConfigError, match=r"^sim.tilt_bound: moved to termination.tilt_bound$"):
+        validate({**raw, "sim": {**raw["sim"], "tilt_bound": 90.0}})

@@ -69,7 +69,7 @@ def test_a_delayed_controller_sees_the_state_of_k_samples_ago():
 
 def test_a_tumble_counts_as_divergence_with_its_time():
     """The paper's laws and gains (no limits, no anti-windup) tumble the Crazyflie: past
-    sim.tilt_bound = 90 deg the rollout is flagged with the time, and the stored angles before it
+    termination.tilt_bound = 90 deg the rollout is flagged with the time, and the stored angles before it
     are within the bound; without the bound nothing is flagged."""
     raw = jaxsmc.load(
         "crazyflie",
@@ -87,7 +87,9 @@ def test_a_tumble_counts_as_divergence_with_its_time():
     assert bool(m.diverged) and 1.0 < float(m.t_div) < 4.0
     valid = np.asarray(tr.valid)
     assert np.degrees(np.abs(np.asarray(tr.x)[valid][:, [6, 8]])).max() <= 90.0
-    off = jaxsmc.simulate(jaxsmc.build({**raw, "sim": {**raw["sim"], "tilt_bound": 0.0}}, np.float64))
+    off = jaxsmc.simulate(
+        jaxsmc.build({**raw, "termination": {**raw["termination"], "tilt_bound": 0.0}}, np.float64)
+    )
     assert not bool(off.metrics.diverged)
 
 

@@ -3,7 +3,7 @@ gains with and without anti-windup, and the tuned cascaded PID, on the same held
 
 Every row is the exact controller on `--n` scenarios of the `test` split of the 'rest' family (starts at
 rest, position offsets up to 1 m per axis times the airframe's [scale] length, mixed disturbances and
-model mismatch), horizon `--T`. Columns: failure rate (divergence or a tumble past sim.tilt_bound),
+model mismatch), horizon `--T`. Columns: failure rate (divergence or a tumble past termination.tilt_bound),
 position ITAE (sum over x, y, z, m s^2) and RMSE (m), mean and p95; chattering (total variation rate of
 the roll and pitch torques, N m/s); share of samples with the rotors saturated.
 

@@ -51,11 +51,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "T": _pos(),
         "integrator": Field("str", choices=tuple(INTEGRATORS)),
         "x0": _any(12),
-        "divergence_bound": _pos(),
         "plant_dt": _nonneg(),
         "delay": Field("int", 0.0),
-        "tilt_bound": Field("real", 0.0, 180.0),
     },
+    "termination": {"divergence_bound": _pos(), "tilt_bound": Field("real", 0.0, 180.0)},
     "disturbance": {"amplitude": _nonneg(), "omega": _nonneg()},
     "command_filter": {"wn": _pos()},
     "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
@@ -68,6 +67,7 @@ the kinds chosen (:func:`fields_of`: a plant's ``fields``); ``sim.x0`` has the s
 SECTIONS = (
     "plant",
     "sim",
+    "termination",
     "disturbance",
     "command_filter",
     "controller",
@@ -77,13 +77,24 @@ SECTIONS = (
     "actuator",
     "scale",
 )
-OPTIONAL = {"actuator": {"kind": "ideal"}, "scale": {"length": 1.0, "accel": 1.0, "ang_accel": 1.0}}
+OPTIONAL = {
+    "actuator": {"kind": "ideal"},
+    "scale": {"length": 1.0, "accel": 1.0, "ang_accel": 1.0},
+    "termination": {},
+}
 """Sections a config of the flat layout may lack, with what they default to."""
-FIELD_DEFAULTS = {"sim": {"plant_dt": 0.0, "delay": 0, "tilt_bound": 0.0}}
+FIELD_DEFAULTS = {
+    "sim": {"plant_dt": 0.0, "delay": 0},
+    "termination": {"divergence_bound": 1.0e4, "tilt_bound": 0.0},
+}
 """Keys of the fixed sections that a config may leave out: ``sim.plant_dt`` (the plant's
-integration step, s; 0 means ``sim.dt``: the controller and the plant at one rate) and
-``sim.delay`` (measurement delay, whole controller samples) and ``sim.tilt_bound`` (degrees: a
-roll or pitch angle beyond it ends the rollout as a divergence, a tumble; 0: no such check)."""
+integration step, s; 0 means ``sim.dt``: the controller and the plant at one rate),
+``sim.delay`` (measurement delay, whole controller samples), and when a rollout ends as a
+divergence (``[termination]``): ``divergence_bound`` (any state component beyond it, or a
+non-finite input) and ``tilt_bound`` (degrees: a roll or pitch beyond it, a tumble; 0: no such
+check)."""
+MOVED = {"sim.divergence_bound": "termination.divergence_bound", "sim.tilt_bound": "termination.tilt_bound"}
+"""Keys that moved to another section: an error names where they went."""
 KIND_DEFAULTS = {"controller": "smc", "plant": "quadrotor", "actuator": "ideal"}
 SURFACES = registry.SURFACES  # the registered surfaces (callers of the flat layout read it here)
 
@@ -186,6 +197,9 @@ def validate(raw: dict) -> dict:
             given = _drop_unselected_gains(given, fields)
         for key in given:
             if key not in fields:
+                moved = MOVED.get(f"{section}.{key}")
+                if moved is not None:
+                    raise ConfigError(f"{section}.{key}: moved to {moved}")
                 raise ConfigError(f"unknown key {section}.{key!r}; known keys: {', '.join(fields)}")
         given = {**_defaults(view, section), **given}
         out[section] = {}

@@ -175,11 +175,13 @@ def _prepare(cfg: Config, out: ControlOutput):
 
 
 def _upright(cfg: Config, x):
-    """Per scenario: roll and pitch within ``sim.tilt_bound`` degrees (read from the state in the
+    """Per scenario: roll and pitch within ``termination.tilt_bound`` degrees (read from the state in the
     plant's ``x0_names`` layout)."""
     names = cfg.model.x0_names
     if "phi" not in names or "theta" not in names:
-        raise registry.PluginError(f"sim.tilt_bound: plant {cfg.model.name!r} has no states phi, theta")
+        raise registry.PluginError(
+            f"termination.tilt_bound: plant {cfg.model.name!r} has no states phi, theta"
+        )
     r = jnp.unstack(cfg.model.describe(x))
     bound = math.radians(cfg.sim.tilt_bound)
     return (jnp.abs(r[names.index("phi")]) <= bound) & (jnp.abs(r[names.index("theta")]) <= bound)
