@@ -25,3 +25,20 @@ def test_the_quadrotor_stage_is_eq_1_and_tracks_the_six_positions_and_angles(pap
     np.testing.assert_allclose(
         np.asarray(q.vjp_rhs(x1, U, d, p)), np.asarray(q.rhs(x1, U, d, p)), rtol=1e-14, atol=1e-14
     )
+
+
+def test_the_scenario_hooks_of_a_plant_have_known_answers():
+    """``rest_state``: at rest, level, at the position with the yaw, in the x0 layout;
+    ``scaled``: mass, principal inertias and drags times 1 + delta."""
+    plant = Quadrotor()
+    pos = jnp.asarray([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    x0 = np.asarray(plant.rest_state(pos, jnp.asarray([0.5, -0.5])))
+    expect = np.zeros((12, 2))
+    expect[[0, 2, 4]] = np.asarray(pos)
+    expect[10] = [0.5, -0.5]
+    np.testing.assert_array_equal(x0, expect)
+    p = jaxsmc.build(jaxsmc.load("paper"), np.float64).plant
+    q = plant.scaled(p, 0.5, jnp.asarray([0.1, 0.2, 0.3]), 1.0)
+    np.testing.assert_allclose([q.m, q.Jx, q.Jy, q.Jz], [p.m * 1.5, p.Jx * 1.1, p.Jy * 1.2, p.Jz * 1.3])
+    np.testing.assert_allclose(q.K, 2 * np.asarray(p.K))
+    assert q.g == p.g and q.Jr == p.Jr

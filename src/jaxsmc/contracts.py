@@ -23,6 +23,7 @@ adjoint           :class:`Adjoint`               :mod:`jaxsmc.sim.adjoint`
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from typing import Any, ClassVar, NamedTuple
 
@@ -81,7 +82,8 @@ class Plant(Stage):
     starts and of logged trajectories; default ``state_names``) with :meth:`initial_state` and
     :meth:`describe` between that layout and the state (default the identity); :meth:`project`
     after every integration step (identity); :meth:`vjp_rhs` (:meth:`rhs` itself); the
-    ``[plant]`` section's schema ``fields`` / ``field_defaults`` and :meth:`build_params`.
+    ``[plant]`` section's schema ``fields`` / ``field_defaults`` and :meth:`build_params`; what the
+    scenario families change: :meth:`scaled` (mass, inertia, drag) and :meth:`rest_state`.
     """
 
     REQUIRED = ("name", "state_names", "input_names", "tracked", "rhs", "observe")
@@ -128,6 +130,36 @@ class Plant(Stage):
     def build_params(self, section: dict, dtype) -> Any:
         """The parameter pytree of a validated ``[plant]`` section (default: none, ``()``)."""
         return ()
+
+    def scaled(self, params: Any, mass: jax.Array, inertia: jax.Array, drag: jax.Array) -> Any:
+        r"""The parameters of a scenario whose airframe differs from ``params``: the mass times
+        :math:`1 + \delta_m` ``mass (*batch)``, the principal inertias times
+        :math:`1 + \delta_J` ``inertia (3, *batch)``, the drag coefficients times
+        :math:`1 + \delta_K` ``drag (6 or 1, *batch)`` (the ``model`` and ``airframe`` scenario
+        families and the attacks' model mismatch). The default acts on parameters with eq. (1)'s
+        fields ``m``, ``Jx``, ``Jy``, ``Jz`` and ``K``; a plant with other parameters defines its
+        own."""
+        J = jnp.unstack(inertia)
+        return dataclasses.replace(
+            params,
+            m=params.m * (1 + mass),
+            Jx=params.Jx * (1 + J[0]),
+            Jy=params.Jy * (1 + J[1]),
+            Jz=params.Jz * (1 + J[2]),
+            K=params.K * (1 + drag),
+        )
+
+    def rest_state(self, position: jax.Array, yaw: jax.Array) -> jax.Array:
+        """A start at rest and level at ``position (3, *batch)`` (m) with ``yaw (*batch)`` (rad),
+        in the ``x0_names`` layout (the ``rest`` scenario family). The default sets the rows named
+        ``x``, ``y``, ``z`` and ``psi`` and zeroes the others."""
+        names = self.x0_names
+        missing = [n for n in ("x", "y", "z", "psi") if n not in names]
+        if missing:
+            raise TypeError(f"plant {self.name!r}: rest_state needs x0_names rows {missing}; define it")
+        rows = dict(zip(("x", "y", "z"), jnp.unstack(position)), psi=yaw)
+        zero = jnp.zeros_like(yaw)
+        return jnp.stack([rows.get(n, zero) for n in names])
 
 
 # --- actuator -----------------------------------------------------------------------------------

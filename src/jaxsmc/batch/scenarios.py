@@ -209,27 +209,21 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
         dist = D.Scaled(dist, jnp.concatenate([cast(scale.accel)] * 3 + [cast(scale.ang_accel)] * 3))
     x0 = jnp.broadcast_to(base.x0, base.x0.shape[:1] + (B,))
     if sc.rest is not None:
-        x0 = _at_rest(base, cast(sc.rest["offset"]) * scale.length, B)
+        x0 = _at_rest(cfg.model, base, cast(sc.rest["offset"]) * scale.length, B)
     if sc.initial is not None:
         off = cast(sc.initial["offset"])
         one = jnp.ones_like(cast(scale.length))
         x0 = x0 + off * jnp.stack([cast(scale.length), one] * 3 + [one, one] * 3)
     plant, nominal = base.plant, None
     if sc.model is not None:
-        m, J, K = (cast(sc.model[k]) for k in ("mass", "inertia", "drag"))
-        plant = dataclasses.replace(
-            plant,
-            m=plant.m * (1 + m),
-            Jx=plant.Jx * (1 + J[0]),
-            Jy=plant.Jy * (1 + J[1]),
-            Jz=plant.Jz * (1 + J[2]),
-            K=plant.K * (1 + K),
-        )
+        plant = cfg.model.scaled(plant, *(cast(sc.model[k]) for k in ("mass", "inertia", "drag")))
         nominal = base.plant
     actuator, nominal_actuator = base.actuator_params, None
     sim, sensing_delay = base.sim, None
     if sc.airframe is not None:
-        plant, actuator = _perturb_airframe(plant, actuator, {k: cast(v) for k, v in sc.airframe.items()})
+        draws = {k: cast(v) for k, v in sc.airframe.items()}
+        plant = cfg.model.scaled(plant, draws["mass"], draws["inertia"], draws["drag"])
+        actuator = _perturb_rotors(actuator, draws)
         nominal, nominal_actuator = base.plant, base.actuator_params
         if sc.sensing_delay_max > 0:
             sensing_delay = cast(sc.airframe["delay"])
@@ -249,19 +243,10 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
     )
 
 
-def _perturb_airframe(plant, act, a: dict):
-    """The true plant and rotor parameters of an ``airframe`` draw ``a``."""
+def _perturb_rotors(act, a: dict):
+    """The true rotor parameters of an ``airframe`` draw ``a``."""
     if not isinstance(act, RotorParams):
         raise ConfigError("airframe: perturbs the rotors; the config has no rotor actuator")
-    J = a["inertia"]
-    plant = dataclasses.replace(
-        plant,
-        m=plant.m * (1 + a["mass"]),
-        Jx=plant.Jx * (1 + J[0]),
-        Jy=plant.Jy * (1 + J[1]),
-        Jz=plant.Jz * (1 + J[2]),
-        K=plant.K * (1 + a["drag"]),
-    )
     w_max = act.w_max * jnp.sqrt(1 + a["t_max"])
     act = dataclasses.replace(
         act,
@@ -273,17 +258,15 @@ def _perturb_airframe(plant, act, a: dict):
         tau_up=act.tau_up * a["tau_up"],
         tau_down=act.tau_down * a["tau_down"],
     )
-    return plant, act
+    return act
 
 
-def _at_rest(base: Config, offset, B: int):
-    """Initial states ``(12, B)`` at rest and level at the reference's starting point (yaw: the
-    reference's) plus ``offset (3, B)`` in position."""
+def _at_rest(plant, base: Config, offset, B: int):
+    """Initial states ``(n_x0, B)`` at rest and level at the reference's starting point (yaw: the
+    reference's) plus ``offset (3, B)`` in position (the plant's :meth:`rest_state`)."""
     r0 = references.at(base.reference, jnp.zeros((), base.x0.dtype))[0]  # (x, y, z, psi, ...)
     r0 = jnp.broadcast_to(r0.reshape(4, -1), (4, B))
-    zero = jnp.zeros((B,), base.x0.dtype)
-    px, py, pz = jnp.unstack(r0[:3] + offset)
-    return jnp.stack([px, zero, py, zero, pz, zero, zero, zero, zero, zero, r0[3], zero])
+    return plant.rest_state(r0[:3] + offset, r0[3])
 
 
 def take(sc: Scenarios, sl) -> Scenarios:
