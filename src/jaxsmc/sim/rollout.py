@@ -229,8 +229,13 @@ def _logged(cfg: Config, signals: dict) -> dict:
 
 
 def make_step(cfg: Config, store: bool = True, adjoint=None):
-    """The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments);
-    with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``."""
+    r"""The scan body ``(carry, k) -> (carry, log)`` of ``cfg`` (a pure function of its arguments);
+    with ``store=False`` it keeps no log and no last-valid values, and returns ``log=None``.
+
+    One sample :math:`k` (:math:`t_k = k\,\Delta t`): sense (the plant's output, noise, the
+    delay), control (:meth:`~jaxsmc.contracts.Controller.step`), actuate and integrate over the
+    plant's sub-steps with the command held, check for a divergence, then account (metrics, log,
+    next carry)."""
     adjoint = Direct() if adjoint is None else adjoint
     act = adjoint.actuator(cfg.actuator)
     if act != cfg.actuator:  # the controller's limits see the same actuator
@@ -242,9 +247,20 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
     cparams = ctrl.params(cfg)
     dtype = cfg.x0.dtype
     nb = cfg.x0.ndim - 1
-
     n_sub = cfg.sim.substeps
     h = dt / n_sub
+
+    def sense(c: Carry, k):
+        """``(y, seen, next buffer)``: the plant's output and what the controller sees of it."""
+        y, now = _measure(cfg, c.x, k)
+        seen, buf = _delayed(cfg, c.seen, now)
+        return y, seen, buf
+
+    def control(c: Carry, seen, t) -> ControlOutput:
+        # The barrier changes no value; measured, the forward pass is faster with it
+        # (docs/performance.md: XLA:CPU removes barriers before fusion, so it acts on the
+        # simplification passes that come first).
+        return jax.lax.optimization_barrier(ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops))
 
     def plant_step(x, a, cmd, t, dist):
         """One plant step of length ``h`` from ``t``: actuator, then integrator."""
@@ -256,50 +272,57 @@ def make_step(cfg: Config, store: bool = True, adjoint=None):
         rhs = lambda s, xx: plant_rhs(xx, U, _expand(cfg.disturbance(s, dist), nb), pp)  # noqa: E731
         return plant.project(integrate(rhs, t, x, h)), a, U, info
 
-    def step(c: Carry, k):
-        t = k.astype(dtype) * dt
-        y, now = _measure(cfg, c.x, k)
-        seen, seen_buf = _delayed(cfg, c.seen, now)
-        # The barrier changes no value; measured, the forward pass is faster with it
-        # (docs/performance.md: XLA:CPU removes barriers before fusion, so it acts on the
-        # simplification passes that come first).
-        out = jax.lax.optimization_barrier(ctrl.step(c.ctrl, seen, t, cfg.reference, cparams, dt, cfg.ops))
-        u_cmd, cs, sig = out.u, out.state, out.signals
-        # what the actuator makes of the held command, once a sample (the rotors: allocation,
-        # desaturation, speed commands); its sub-steps only integrate its memory
-        cmd = _prepare(cfg, out)
-        x, act_state, U, act_info = plant_step(c.x, c.act, cmd, t, c.dist)
-        _check_stages(cfg, u_cmd, sig, U)
+    def actuate(c: Carry, cmd, t):
+        """``(x, actuator memory, U, info)`` after the sample's ``n_sub`` plant steps, the command
+        held; ``U`` and ``info`` of the first (what the sample logs)."""
+        x, a, U, info = plant_step(c.x, c.act, cmd, t, c.dist)
         if 1 < n_sub <= UNROLL:  # a few sub-steps: unrolled (measured faster than a loop)
             for j in range(1, n_sub):
-                x, act_state = plant_step(x, act_state, cmd, t + j * h, c.dist)[:2]
+                x, a = plant_step(x, a, cmd, t + j * h, c.dist)[:2]
         elif n_sub > UNROLL:
 
             def sub(j, xa):
-                t_j = t + j.astype(dtype) * h
-                return plant_step(*xa, cmd, t_j, c.dist)[:2]
+                return plant_step(*xa, cmd, t + j.astype(dtype) * h, c.dist)[:2]
 
-            x, act_state = jax.lax.fori_loop(1, n_sub, sub, (x, act_state))
-        if cfg.noise is not None or delay_buffer(cfg):  # the true tracking errors
-            sig = {
-                **sig,
-                "e": sig["e"] - (tracked_rows(plant, seen) - tracked_rows(plant, y)),
-            }
-        e = sig["e"]
-        # |x| <= bound is false for NaN too. Checking U covers the controller memory: every
-        # derivative of that memory is built from quantities U_k depends on (errors, S, zeta1, the
-        # attitude command), so with x_k bounded a non-finite memory shows in U_k first.
+            x, a = jax.lax.fori_loop(1, n_sub, sub, (x, a))
+        return x, a, U, info
+
+    def true_errors(sig: dict, seen, y) -> dict:
+        """The signals with the true tracking errors: what noise and delay hid from the
+        controller added back."""
+        if cfg.noise is None and not delay_buffer(cfg):
+            return sig
+        return {**sig, "e": sig["e"] - (tracked_rows(plant, seen) - tracked_rows(plant, y))}
+
+    def alive(x, U):
+        """Per scenario: no divergence this sample. ``|x| <= bound`` is false for NaN too; checking
+        U covers the controller memory: every derivative of that memory is built from quantities
+        U_k depends on (errors, S, zeta1, the attitude command), so with x_k bounded a non-finite
+        memory shows in U_k first."""
         ok = jnp.all(jnp.abs(x) <= cfg.divergence_bound, axis=0) & _all_finite(U, nb)
         if cfg.sim.tilt_bound:  # a tumble ends the rollout too
             ok = ok & _upright(cfg, x)
+        return ok
+
+    def step(c: Carry, k):
+        t = k.astype(dtype) * dt
+        y, seen, seen_buf = sense(c, k)
+        out = control(c, seen, t)
+        # what the actuator makes of the held command, once a sample (the rotors: allocation,
+        # desaturation, speed commands); its sub-steps only integrate its memory
+        x, act_state, U, act_info = actuate(c, _prepare(cfg, out), t)
+        _check_stages(cfg, out.u, out.signals, U)
+        sig = true_errors(out.signals, seen, y)
+        ok = alive(x, U)
         valid = ~c.diverged & ok
-        acc = M.update(c.acc, k.astype(dtype), t, e, U, valid, cfg.metrics, dt, act_info.get("saturated"))
+        saturated = act_info.get("saturated")
+        acc = M.update(c.acc, k.astype(dtype), t, sig["e"], U, valid, cfg.metrics, dt, saturated)
         hold = lambda new, old: keep(valid, new, old)  # noqa: E731
         last = hold((U, _logged(cfg, sig), act_info), c.last) if store else c.last
         log = (t, plant.describe(c.x), *last, c.ctrl, valid) if store else None
         nxt = Carry(
             x=hold(x, c.x),
-            ctrl=hold(cs, c.ctrl),
+            ctrl=hold(out.state, c.ctrl),
             act=hold(act_state, c.act),
             dist=cfg.disturbance.advance(c.dist, k, dt),
             seen=hold(seen_buf, c.seen),
