@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
-import operator
+from typing import cast
 
 import jax
 import jax.numpy as jnp
@@ -241,4 +241,5 @@ def lag(w, w_cmd, p: RotorParams, h) -> jax.Array:
 
 def Omega_r(w, spin=SPIN) -> jax.Array:
     r""":math:`\Omega_r = \sum_i s_i\omega_i` ``(*batch)``, rad/s."""
-    return functools.reduce(operator.add, (s * v for s, v in zip(spin, jnp.unstack(w))))
+    # sum() from 0, as written: the program the rotor presets' figures were measured with
+    return cast(jax.Array, sum(s * v for s, v in zip(spin, jnp.unstack(w))))

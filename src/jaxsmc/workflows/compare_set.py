@@ -15,9 +15,7 @@ largest position ITAE).
 from __future__ import annotations
 
 import csv
-import functools
 import io
-import operator
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -83,7 +81,7 @@ def row(cols: dict) -> dict:
     div = np.asarray(cols["diverged"], bool)
     ok = ~div
     rmse = np.sqrt(sum(np.asarray(cols[f"rmse.{c}"]) ** 2 for c in "xyz"))
-    itae = functools.reduce(operator.add, (np.asarray(cols[f"itae.{c}"]) for c in "xyz"))
+    itae: np.ndarray = sum(np.asarray(cols[f"itae.{c}"]) for c in "xyz")  # type: ignore[assignment]
     chat = np.asarray(cols["tv_rate.U2"]) + np.asarray(cols["tv_rate.U3"])
     mean = lambda v: float(np.mean(v[ok])) if ok.any() else None  # noqa: E731
     pct = lambda v, q: float(np.percentile(v[ok], q)) if ok.any() else None  # noqa: E731
