@@ -19,16 +19,6 @@ os.environ.setdefault("JAXSMC_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsmc-xla-")
 sys.path.insert(0, str(Path(__file__).parent))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _free_compiled_programs():
-    """Drop JAX's compiled programs after each test file. Every CPU executable holds memory
-    mappings of its own, and a whole run's programs kept alive exhaust the kernel's per-process
-    limit (vm.max_map_count, 65530 here: about 100 new mappings a second while tests compile),
-    after which an XLA compile aborts the process."""
-    yield
-    _free()
-
-
 def _free():
     jax.clear_caches()
     gc.collect()
@@ -44,7 +34,11 @@ def _mappings() -> int:
 
 @pytest.fixture(autouse=True)
 def _free_compiled_programs_when_many():
-    """Within a long test file, the same once the mappings pass half the limit."""
+    """Drop JAX's compiled programs once this process's memory mappings pass about half the
+    kernel's limit. Every CPU executable holds mappings of its own, and a whole run's programs
+    kept alive exhaust the per-process limit (vm.max_map_count, 65530 here: about 100 new
+    mappings a second while tests compile), after which an XLA compile aborts the process. Below
+    the threshold the programs stay: later test files reuse them (the presets' rollouts)."""
     yield
     if _mappings() > 30000:
         _free()
