@@ -123,3 +123,27 @@ def test_a_run_that_keeps_its_start_writes_the_start_gains_exactly():
     for k in run.params:
         np.testing.assert_array_equal(np.float32(exact[k.name]), np.float32(start[k.name]), err_msg=k.name)
         np.testing.assert_allclose(trip[k.name], start[k.name], rtol=1e-5)  # the parametrisation's ulps
+
+
+def test_a_horizon_replaces_fields_of_the_built_config_and_reads_no_file(monkeypatch):
+    """``Run.cfg(T, train)`` is what building the base config at ``sim.T = T`` (and, for the
+    training cost, ``metrics.tv_from = cost.chatter_from``) gives, without reading the preset
+    again."""
+    import jax
+    import numpy as np
+    from tiny_tuning import tiny
+
+    from jaxsmc.sim.built import build
+    from jaxsmc.tuner import run as RM
+
+    tc = tiny(cost={"chatter_from": 0.1})
+    run = RM.Run(tc, devices=jax.devices()[:1])
+    monkeypatch.setattr(RM, "base_raw", lambda *a, **k: pytest.fail("the preset was read again"))
+    for T, train in ((0.3, True), (0.5, False), (2.0, True), (2.0, False)):
+        got, want = run.cfg(T, train), build(TC.base_raw(tc, T, train))
+        assert jax.tree.structure(got) == jax.tree.structure(want)
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+            assert np.asarray(a).dtype == np.asarray(b).dtype
+    with pytest.raises(TC.ConfigError, match="metrics.tv_from: must be below the horizon sim.T = 0.05 s"):
+        run.cfg(0.05, True)

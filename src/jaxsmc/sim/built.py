@@ -18,7 +18,7 @@ from ..control.surrogates import EXACT, Ops
 from ..dynamics import actuators as _actuators
 from ..dynamics import disturbances
 from ..dynamics import plant as _plant
-from .config import _stage, substeps
+from .config import _stage, check_tv_from, horizon_steps, substeps
 from .metrics import MetricParams
 
 
@@ -135,3 +135,16 @@ def build(raw: dict, dtype=None) -> Config:
         scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),
         actuator_params=actuator.build_params(raw["actuator"], dtype),
     )
+
+
+def with_horizon(cfg: Config, T: float, tv_from: float | None = None) -> Config:
+    """``cfg`` over a horizon of ``T`` s (and, given ``tv_from``, with the chattering index counted
+    from ``tv_from`` s): the built config with those fields replaced, checked as
+    :func:`~jaxsmc.sim.config.validate` checks them; what :func:`build` makes of the same raw
+    config with ``sim.T`` (and ``metrics.tv_from``) set."""
+    sim = dataclasses.replace(cfg.sim, n_steps=horizon_steps(cfg.sim.dt, T))
+    metrics = cfg.metrics
+    if tv_from is not None:
+        metrics = dataclasses.replace(metrics, tv_from=np.asarray(tv_from, cfg.x0.dtype))
+    check_tv_from(float(metrics.tv_from), T)
+    return dataclasses.replace(cfg, sim=sim, metrics=metrics)

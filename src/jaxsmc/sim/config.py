@@ -209,19 +209,29 @@ def validate(raw: dict) -> dict:
                 raise ConfigError(f"{section}.{key}: missing (expected {spec.describe()}){whose}")
             out[section][key] = check_value(f"{section}.{key}", spec, given[key])
     dt, T = out["sim"]["dt"], out["sim"]["T"]
-    n = round(T / dt)
-    if n < 1 or abs(n * dt - T) > 1e-9 * max(T, 1.0):
-        raise ConfigError(f"sim.T: {T:g} s is not a whole multiple of sim.dt = {dt:g} s")
+    horizon_steps(dt, T)
     substeps(out["sim"])  # the controller period a whole multiple of the plant step
     for section in ("controller", "actuator"):
         _stage(out, section).validate(out[section], out)
     if out["metrics"]["cutoff_hz"] >= 0.5 / dt:
         raise ConfigError(f"metrics.cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
-    if out["metrics"]["tv_from"] >= T:
-        raise ConfigError(
-            f"metrics.tv_from: must be below the horizon sim.T = {T:g} s, got {out['metrics']['tv_from']:g}"
-        )
+    check_tv_from(out["metrics"]["tv_from"], T)
     return out
+
+
+def horizon_steps(dt: float, T: float) -> int:
+    """The samples of a horizon ``T`` (s) at period ``dt``; a :class:`ConfigError` when ``T`` is
+    not a whole multiple of ``dt``."""
+    n = round(T / dt)
+    if n < 1 or abs(n * dt - T) > 1e-9 * max(T, 1.0):
+        raise ConfigError(f"sim.T: {T:g} s is not a whole multiple of sim.dt = {dt:g} s")
+    return n
+
+
+def check_tv_from(tv_from: float, T: float) -> None:
+    """The chattering index's start ``metrics.tv_from`` must lie inside the horizon."""
+    if tv_from >= T:
+        raise ConfigError(f"metrics.tv_from: must be below the horizon sim.T = {T:g} s, got {tv_from:g}")
 
 
 def _gain_owner(raw: dict, gain: str) -> str:

@@ -20,7 +20,7 @@ from ..batch import families
 from ..batch import scenarios as S
 from ..control import surrogates
 from ..sim.adjoint import ForwardMode
-from ..sim.built import build
+from ..sim.built import build, with_horizon
 from ..sim.metrics import Metrics
 from ..sim.rollout import rollout
 from . import reparam as R
@@ -55,13 +55,17 @@ class Run:
         seed = tc["scenarios"]["seed"]
         self.keys = {s: S.split_key(seed, s) for s in S.SPLITS}
         self._cfgs, self._grads, self._evals, self._norms = {}, {}, {}, {}
+        self.base = build(base_raw(tc))  # read once; each horizon replaces fields of it
         self.ops = surrogates.make(tc["optim"]["surrogate"])
         self.u0 = R.initial_u(self.cfg(tc["eval"]["T"]), self.params)
 
     def cfg(self, T, train: bool = False):
-        """Simulator config at horizon ``T``; ``train``: the training cost's (see :func:`base_raw`)."""
+        """Simulator config at horizon ``T``; ``train``: the training cost's, whose chattering index
+        counts from ``cost.chatter_from`` on (see :func:`base_raw`)."""
         if (T, train) not in self._cfgs:
-            self._cfgs[T, train] = build(base_raw(self.tc, T, train))
+            chatter_from = self.tc["cost"]["chatter_from"]
+            tv_from = chatter_from if train and chatter_from > 0 else None
+            self._cfgs[T, train] = with_horizon(self.base, T, tv_from)
         return self._cfgs[T, train]
 
     def surrogate_cfg(self, T, train: bool = True):
