@@ -35,13 +35,25 @@ def _execute(path, cwd):
     ]
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes_twice_and_writes_only_under_out(path, tmp_path, monkeypatch):
-    """Top to bottom in a fresh kernel, then again in the same directory (a second run must not
-    trip over the first one's files); everything it writes lands in out/ (ignored by git)."""
+TWICE = {"01_reproduce_paper", "02_monte_carlo"}
+"""The notebooks whose second run is in the default test run (the others': marked slow; each run
+of 03, 04 and 05 costs minutes at CI size)."""
+
+RUNS = [
+    pytest.param(path, runs, id=f"{path.stem}-{'twice' if runs == 2 else 'once'}", marks=marks)
+    for path in NOTEBOOKS
+    for runs, marks in (((2, ()),) if path.stem in TWICE else ((1, ()), (2, pytest.mark.slow)))
+]
+
+
+@pytest.mark.parametrize("path,runs", RUNS)
+def test_notebook_executes_and_writes_only_under_out(path, runs, tmp_path, monkeypatch):
+    """Top to bottom in a fresh kernel, and with ``runs = 2`` again in the same directory (a
+    second run must not trip over the first one's files); everything it writes lands in out/
+    (ignored by git)."""
     monkeypatch.setenv("JAXSMC_NOTEBOOK_SIZE", "ci")
-    assert not _execute(path, tmp_path)
-    assert not _execute(path, tmp_path)
+    for _ in range(runs):
+        assert not _execute(path, tmp_path)
     assert {p.name for p in tmp_path.iterdir()} <= {"out"}
 
 
