@@ -82,6 +82,7 @@ def test_a_plugin_runs_through_simulate_and_evaluate(stage, tmp_path):
 )
 def test_a_plugin_runs_through_tune(stage, tmp_path):
     plugin, select, gain, surface = CASES[stage]
+    registry.load_plugin_file(PLUGINS / plugin)  # the tuning config's base names the plug-in's stage
     tc = tiny(
         base={"preset": "paper", "surface": surface, "set": select},
         tune={"params": [gain], "bounds": {}},
