@@ -17,6 +17,7 @@ only that).
 
     python benchmarks/ab_bench.py                        # b742dbb against the working tree
     python benchmarks/ab_bench.py --base HEAD~1 --pairs 5 --modes grad
+    python benchmarks/ab_bench.py --base HEAD~1 --preset paper-rotors
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ def bench(tree: Path, env: dict, args) -> dict:
         "--horizon",
         str(args.horizon),
         "--json",
+        *(["--preset", args.preset] if args.preset else []),
     ]
     p = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if p.returncode:
@@ -147,6 +149,7 @@ def parse_args(argv):
     p.add_argument("--pairs", type=int, default=3, help="interleaved A/B process pairs")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per case in each process")
     p.add_argument("--horizon", type=float, default=2.0, help="simulated seconds per scenario")
+    p.add_argument("--preset", default=None, help="the preset both sides time (default: bench's, paper)")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--check", action="store_true", help="only print where each side imports jaxsmc from")
     return p.parse_args(argv)

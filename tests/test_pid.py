@@ -49,6 +49,9 @@ def test_hover_is_held_exactly():
     np.testing.assert_array_equal(np.asarray(res.traj.U), np.broadcast_to(np.asarray(U), (len(x), 4)))
 
 
+_REPORTED = [f for f in Metrics._fields if f != "zeta1_end"]  # what the PID reports
+
+
 def test_batched_equals_one_by_one():
     """A batch of mixed scenarios (model mismatch, initial offsets, noise, gusts, ...) in one
     rollout gives each scenario's metrics of its own rollout; jax.vmap over the gains too."""
@@ -59,7 +62,8 @@ def test_batched_equals_one_by_one():
     assert not np.any(np.asarray(batched.diverged))
     for i in range(sc.n):
         one = f(cfg, S.take(sc, slice(i, i + 1)))
-        for name in Metrics._fields:
+        assert batched.zeta1_end is None and one.zeta1_end is None  # no adaptive gains
+        for name in _REPORTED:
             np.testing.assert_allclose(
                 np.asarray(getattr(batched, name))[..., i],
                 np.asarray(getattr(one, name))[..., 0],
@@ -76,7 +80,7 @@ def test_batched_equals_one_by_one():
     mv = jax.jit(jax.vmap(run))(scales)
     for i, s in enumerate(scales):
         mi = jax.jit(run)(s)
-        for name in Metrics._fields:
+        for name in _REPORTED:
             np.testing.assert_allclose(
                 np.asarray(getattr(mv, name))[i],
                 np.asarray(getattr(mi, name)),
@@ -147,7 +151,7 @@ def test_tracks_the_paper_helix():
     assert np.all(late[3:] < 0.02), late
     rmse = np.asarray(m.rmse)
     assert np.all(rmse[[0, 2]] < 0.01) and rmse[1] < 0.1, rmse
-    assert np.all(np.asarray(m.zeta1_end) == 0.0)  # no adaptive gains
+    assert m.zeta1_end is None  # no adaptive gains, so no such metric
 
 
 def test_gradient_of_the_ise_wrt_kp_equals_finite_differences():

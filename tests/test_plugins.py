@@ -1,7 +1,7 @@
 """Plug-ins from files outside the package, each with gains or parameters of its own, selected on
 the packaged ``paper`` preset and run through ``simulate``, ``evaluate`` and ``tune``: a sliding
-surface, a switching law without adaptive gains, a controller, and a plant with a state and a
-``[plant]`` section of its own (tests/plugins/)."""
+surface, a switching law without adaptive gains, a controller, a plant with a state and a
+``[plant]`` section of its own, and a kind of ``[disturbance]`` section (tests/plugins/)."""
 
 import json
 import tomllib
@@ -23,6 +23,12 @@ CASES = {
     "switching": ("fixed_st.py", ["controller.switching=fixed_st"], "k1_fst", ""),
     "controller": ("pd_controller.py", ["controller.kind=pd"], "kp_pd", ""),
     "plant": ("battery_plant.py", ["plant.kind=battery_quad", "plant.sag=0.2"], "lam1", ""),
+    "disturbance": (
+        "bias_wind.py",
+        ["disturbance.kind=bias", "disturbance.value=[0.5,0,0,0,0.1,0]"],
+        "lam1",
+        "",
+    ),
 }
 
 
@@ -35,6 +41,7 @@ def _registry_as_it_was():
         registry.CONTROLLERS,
         registry.PLANTS,
         registry.ACTUATORS,
+        registry.DISTURBANCES,
     ]
     before = [dict(t) for t in tables]
     yield
@@ -43,12 +50,13 @@ def _registry_as_it_was():
         t.update(b)
 
 
-ADAPTIVE = {"surface": True, "switching": False, "controller": False, "plant": True}
+ADAPTIVE = {"surface": True, "switching": False, "controller": False, "plant": True, "disturbance": True}
 RESOLVED = {  # what the written config.toml holds: the plug-in's selection and its own fields
     "surface": {("controller", "surface"): "fast_tsmc", ("gains", "alpha"): [2.0] * 6},
     "switching": {("controller", "switching"): "fixed_st", ("gains", "k2_fst"): [2.0] * 6},
     "controller": {("controller", "kind"): "pd", ("gains", "kd_pd"): [3.0, 3.0, 3.0, 20.0, 20.0, 20.0]},
     "plant": {("plant", "kind"): "battery_quad", ("plant", "sag"): 0.2, ("plant", "capacity"): 2.0},
+    "disturbance": {("disturbance", "kind"): "bias", ("disturbance", "value"): [0.5, 0, 0, 0, 0.1, 0]},
 }
 
 
@@ -128,3 +136,17 @@ def test_a_plugin_law_whose_gains_the_preset_cannot_supply_is_one_line_exit_2(tm
         "gains.k1_nd: missing" in lines[0] and "switching law 'nodefault_st' declares no default" in lines[0]
     )
     assert not out.exists()
+
+
+def test_a_plugin_disturbance_of_zero_flies_as_the_paper_without_its_sine():
+    """The bias kind at zero and the default sine kind at zero amplitude give the same rollout."""
+    import jaxsmc
+
+    registry.load_plugin_file(PLUGINS / "bias_wind.py")
+    bias = jaxsmc.load("paper", overrides=["disturbance.kind=bias", "sim.T=0.5"])
+    sine = jaxsmc.load("paper", overrides=["disturbance.amplitude=0", "sim.T=0.5"])
+    assert bias["disturbance"] == {"kind": "bias", "value": [0.0] * 6}
+    a, b = (jaxsmc.simulate(jaxsmc.build(r, np.float64)).traj.x for r in (bias, sine))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(jaxsmc.ConfigError, match="unknown key 'disturbance.amplitude'"):
+        jaxsmc.load("paper", overrides=["disturbance.kind=bias", "disturbance.amplitude=1"])

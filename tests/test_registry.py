@@ -190,7 +190,8 @@ def test_a_law_without_adaptive_gains_runs_and_reports_none(tmp_path):
         raw = jaxsmc.load("paper", overrides=["controller.switching=fixed_st", "sim.T=0.5"])
         res = jaxsmc.simulate(jaxsmc.build(raw, np.float64))
         assert res.traj.zeta1 is None and "zeta1" not in res.traj.signals
-        assert np.all(np.asarray(res.metrics.zeta1_end) == 0.0)
+        assert res.metrics.zeta1_end is None
+        assert "zeta1_end" not in jaxsmc.io.metrics_dict(res.metrics)["errors"]["x"]
         assert np.all(np.isfinite(np.asarray(res.traj.x)))
         out = tmp_path / "sim"
         assert (

@@ -9,7 +9,7 @@ import jaxsmc
 from jaxsmc.batch import evaluate as E
 from jaxsmc.batch import families
 from jaxsmc.batch import summary as SM
-from jaxsmc.sim.metrics import Metrics
+from jaxsmc.sim.metrics import ERROR_CHANNELS, Metrics
 
 
 def _cfg(T=0.5, surface=None):
@@ -74,3 +74,11 @@ def test_summary_of_a_synthetic_batch_has_known_statistics():
     assert rows[1].split(",")[:2] == ["0", ""] and rows[2].split(",")[:2] == ["1", "0.5"]
     md = SM.to_markdown(s)
     assert "4 scenarios, 1 diverged (failure rate 25.00%)" in md and "| 11 | 8 | 0.500 |" in md
+
+
+def test_a_controller_without_adaptive_gains_has_no_zeta1_columns():
+    m = _synthetic()
+    assert "zeta1_end.x" in SM.columns(m)
+    cols = SM.columns(m._replace(zeta1_end=None))
+    assert not [c for c in cols if c.startswith("zeta1_end")]
+    assert set(SM.columns(m)) - set(cols) == {f"zeta1_end.{ch}" for ch in ERROR_CHANNELS}

@@ -17,8 +17,8 @@ TERMS = {k: 1.0 for k in L.TERMS}
 
 def _toy_state(tc, lr_scale=1.0):
     opt = L.make_optimizer(tc)
-    state = L.init_state(opt, {"a": jnp.ones(3)}, tc["cost"]["w_chatter"])._replace(lr_scale=lr_scale)
-    return opt, state
+    state = L.init_state(opt, {"a": jnp.ones(3)}, tc["cost"]["w_chatter"])
+    return opt, state._replace(opt_state=L.with_lr_scale(state.opt_state, lr_scale))
 
 
 def test_train_step_is_adam_on_the_schedule_and_pure():
@@ -46,18 +46,23 @@ def test_after_validation_keeps_the_better_or_rolls_back():
     tc = tiny(optim={"rollback": 3.0})
     opt, s = _toy_state(tc)
     s = L.train_step(s, L.Gradient(0.3, jnp.asarray(1.0), TERMS, {"a": jnp.ones(3)}), opt)[0]
-    s = s._replace(
-        best={"step": 0, "val": {"failures": 0, "total": 1.0, "chatter": 1.0}, "u": {"a": [2.0] * 3}}
+    s = L.with_best(
+        s._replace(step=np.asarray(0), u={"a": jnp.full(3, 2.0)}),
+        {"failures": 0, "total": 1.0, "chatter": 1.0},
     )
+    s = s._replace(step=np.asarray(1), u={"a": jnp.ones(3)})
+    assert jax.tree.leaves(s) and all(isinstance(a, (np.ndarray, jax.Array)) for a in jax.tree.leaves(s))
     dtypes = {"a": jnp.float32}
     row = {"rolled_back": 0}
     good = {"failures": 0, "total": 0.5, "tracking": 0.5, "chatter": 1.0}
     s1, r1 = L.after_validation(s, good, row, tc, dtypes)
-    assert s1.best == {"step": 1, "val": good, "u": {"a": [1.0] * 3}} and r1["val_total"] == 0.5
+    assert int(s1.best_step) == 1 and L.best_val(s1) == good and r1["val_total"] == 0.5
+    np.testing.assert_array_equal(np.asarray(s1.best_u["a"]), np.ones(3))
     assert r1["rolled_back"] == 0 and row == {"rolled_back": 0}
     bad = {"failures": 1, "total": 0.5, "tracking": 0.5, "chatter": 1.0}
     s2, r2 = L.after_validation(s, bad, row, tc, dtypes)
-    assert r2["rolled_back"] == 1 and s2.lr_scale == 0.5 and s2.best == s.best
+    assert r2["rolled_back"] == 1 and L.lr_scale(s2.opt_state) == 0.5
+    assert int(s2.best_step) == 0 and L.best_val(s2) == L.best_val(s)
     assert s2.u["a"].dtype == jnp.float32 and np.all(np.asarray(s2.u["a"]) == 2.0)
     worse = {"failures": 0, "total": 2.9, "tracking": 2.9, "chatter": 1.0}  # within rollback x best
     s3, r3 = L.after_validation(s, worse, row, tc, dtypes)
@@ -82,7 +87,7 @@ def test_nonfinite_steps_are_skipped_counted_and_stop_the_run(tmp_path):
     u = {"a": jnp.ones(3)}
     st = opt.init(u)
     upd, st = opt.update({"a": jnp.array([jnp.nan, 1.0, 1.0])}, st, u)
-    assert int(st.total_notfinite) == 1 and np.all(np.asarray(upd["a"]) == 0)
+    assert L.skipped(st) == 1 and np.all(np.asarray(upd["a"]) == 0)
     tc = tiny(optim={"steps": 12, "val_every": 12, "checkpoint_every": 12})
     run = Run(tc, jax.devices()[:1])
     nan = lambda u, step, w_chatter=None: (jnp.float32(1.0), TERMS, jax.tree.map(lambda a: a * jnp.nan, u))  # noqa: E731
@@ -156,8 +161,9 @@ def test_failed_validation_rolls_back_to_the_best_gains(tmp_path):
         np.testing.assert_array_equal(g[k][3], g[k][1])
     assert any(not np.array_equal(g[k][2], g[k][1]) for k in g.files)  # step 3 had moved them
     assert any(not np.array_equal(g[k][4], g[k][1]) for k in g.files)  # and step 5 moves on
-    ck = np.load(tmp_path / "checkpoint.npz")
-    assert float(ck["lr_scale"]) == 0.5
+    template = L.init_state(L.make_optimizer(tc), run.u0, tc["cost"]["w_chatter"])
+    state, log = L._restore(tmp_path / "checkpoint.npz", template)
+    assert L.lr_scale(state.opt_state) == 0.5 and int(state.step) == 6 and len(log.history) == 6
 
 
 def test_the_starting_gains_are_kept_when_tuning_only_makes_them_worse(tmp_path):

@@ -23,7 +23,6 @@ adjoint           :class:`Adjoint`               :mod:`jaxsmc.sim.adjoint`
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 from typing import Any, ClassVar, NamedTuple
 
@@ -83,7 +82,8 @@ class Plant(Stage):
     :meth:`describe` between that layout and the state (default the identity); :meth:`project`
     after every integration step (identity); :meth:`vjp_rhs` (:meth:`rhs` itself); the
     ``[plant]`` section's schema ``fields`` / ``field_defaults`` and :meth:`build_params`; what the
-    scenario families change: :meth:`scaled` (mass, inertia, drag) and :meth:`rest_state`.
+    scenario families change: :meth:`scaled` (mass, inertia, drag; no default: it raises) and
+    :meth:`rest_state`.
     """
 
     REQUIRED = ("name", "state_names", "input_names", "tracked", "rhs", "observe")
@@ -136,17 +136,11 @@ class Plant(Stage):
         :math:`1 + \delta_m` ``mass (*batch)``, the principal inertias times
         :math:`1 + \delta_J` ``inertia (3, *batch)``, the drag coefficients times
         :math:`1 + \delta_K` ``drag (6 or 1, *batch)`` (the ``model`` and ``airframe`` scenario
-        families and the attacks' model mismatch). The default acts on parameters with eq. (1)'s
-        fields ``m``, ``Jx``, ``Jy``, ``Jz`` and ``K``; a plant with other parameters defines its
-        own."""
-        J = jnp.unstack(inertia)
-        return dataclasses.replace(
-            params,
-            m=params.m * (1 + mass),
-            Jx=params.Jx * (1 + J[0]),
-            Jy=params.Jy * (1 + J[1]),
-            Jz=params.Jz * (1 + J[2]),
-            K=params.K * (1 + drag),
+        families and the attacks' model mismatch). No default: a plant those families perturb
+        defines it (the quadrotor's is :func:`jaxsmc.dynamics.quadrotor.scaled`)."""
+        raise TypeError(
+            f"plant {self.name!r} does not define scaled(params, mass, inertia, drag), which the "
+            "model and airframe scenario families need"
         )
 
     def rest_state(self, position: jax.Array, yaw: jax.Array) -> jax.Array:
@@ -317,7 +311,7 @@ class Controller(Stage):
 
     def adaptive_gains(self, cs: Any) -> jax.Array | None:
         """The adaptive gains ``(6, *batch)`` the metrics report at the end of a rollout
-        (``zeta1_end``), or None for a controller without any (the metrics report zeros)."""
+        (``zeta1_end``), or None for a controller without any (the metrics then have none)."""
         return None
 
     def choices(self) -> dict[str, tuple[str, ...]]:
@@ -411,6 +405,24 @@ class Disturbance:
         return ()
 
 
+class DisturbanceKind(Stage):
+    """A kind of ``[disturbance]`` section (``kind = "..."``): its schema ``fields`` /
+    ``field_defaults`` and :meth:`build`, which makes the :class:`Disturbance` of a validated
+    section. The kinds are registered objects like the other stages; the disturbances they build
+    are data (pytrees), changed per scenario by the scenario families."""
+
+    REQUIRED = ("name", "build")
+
+    fields: ClassVar[dict[str, Field]] = {}
+    field_defaults: ClassVar[dict[str, Any]] = {}
+
+    @required
+    def build(self, section: dict, arr: Any) -> Disturbance:
+        """The disturbance of a validated section (``kind`` removed); ``arr`` makes an array of the
+        simulation dtype."""
+        raise NotImplementedError
+
+
 class Adjoint:
     """How a rollout is differentiated; it runs the rollout's loop and changes no value."""
 
@@ -426,9 +438,3 @@ class Adjoint:
         """The loop ``step(carry, k) -> (carry, log)`` over ``k = 0 .. n-1``; returns the final
         carry and the stacked logs of every ``decimate``-th sample (None unless ``store``)."""
         raise NotImplementedError
-
-
-def no_adaptive_gains(like: jax.Array) -> jax.Array:
-    """Zeros ``(6, *batch)`` of ``like``'s batch and dtype: what the metrics report for a
-    controller without adaptive gains."""
-    return jnp.zeros((6,) + like.shape[1:], like.dtype)

@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from .sim.metrics import ERROR_CHANNELS, INPUT_CHANNELS, Metrics
@@ -68,7 +69,7 @@ def write_npz(path, **arrays) -> Path:
 
 def metrics_dict(m: Metrics) -> dict:
     """Metrics of one rollout as nested dicts keyed by channel name (JSON-ready)."""
-    m = Metrics(*(np.asarray(a) for a in m))
+    m = jax.tree.map(np.asarray, m)
     per_error = {
         ch: {
             "rmse": m.rmse[i],
@@ -78,7 +79,7 @@ def metrics_dict(m: Metrics) -> dict:
             "peak": m.peak_e[i],
             "converged": m.converged[i],
             "conv_time": m.conv_time[i] if m.converged[i] else None,
-            "zeta1_end": m.zeta1_end[i],
+            **({} if m.zeta1_end is None else {"zeta1_end": m.zeta1_end[i]}),
         }
         for i, ch in enumerate(ERROR_CHANNELS)
     }

@@ -1,14 +1,15 @@
-"""The registries of plug-in stages: sliding surfaces, switching laws, controllers, plants and
-actuators, each filled by one registration call.
+"""The registries of plug-in stages: sliding surfaces, switching laws, controllers, plants,
+actuators and disturbance kinds, each filled by one registration call.
 
 A plug-in is an instance (usually of a small frozen dataclass) of a class that derives from the
 contract of its kind (:data:`BASES`, :mod:`jaxsmc.contracts`) and defines what that contract
 requires; registering checks both and names what is missing. The
 built-in stages register themselves when their module is imported; plug-ins of installed packages
 are found through the entry-point groups ``jaxsmc.surfaces``, ``jaxsmc.switching``,
-``jaxsmc.controllers``, ``jaxsmc.plants`` and ``jaxsmc.actuators`` (:func:`load_entry_points`: each
-entry point names a module, or a callable that registers), and a file of Python code through
-:func:`load_plugin_file` (``--plugin FILE.py`` on the command line).
+``jaxsmc.controllers``, ``jaxsmc.plants``, ``jaxsmc.actuators`` and ``jaxsmc.disturbances``
+(:func:`load_entry_points`: each entry point names a module, or a callable that registers), and
+a file of Python code through :func:`load_plugin_file` (``--plugin FILE.py`` on the command
+line).
 
 Example, a surface with a gain of its own (``docs/architecture.md`` has the whole file)::
 
@@ -44,6 +45,7 @@ SWITCHING: dict = {}
 CONTROLLERS: dict = {}
 PLANTS: dict = {}
 ACTUATORS: dict = {}
+DISTURBANCES: dict = {}
 
 _TABLES = {
     "surface": SURFACES,
@@ -51,6 +53,7 @@ _TABLES = {
     "controller": CONTROLLERS,
     "plant": PLANTS,
     "actuator": ACTUATORS,
+    "disturbance": DISTURBANCES,
 }
 
 BASES: dict[str, type[contracts.Stage]] = {
@@ -59,6 +62,7 @@ BASES: dict[str, type[contracts.Stage]] = {
     "controller": contracts.Controller,
     "plant": contracts.Plant,
     "actuator": contracts.Actuator,
+    "disturbance": contracts.DisturbanceKind,
 }
 """The contract (:mod:`jaxsmc.contracts`) each kind of plug-in derives from."""
 
@@ -71,6 +75,7 @@ ENTRY_POINT_GROUPS = {
     "controller": "jaxsmc.controllers",
     "plant": "jaxsmc.plants",
     "actuator": "jaxsmc.actuators",
+    "disturbance": "jaxsmc.disturbances",
 }
 
 
@@ -85,7 +90,8 @@ def _label(obj) -> str:
 
 def register(kind: str, obj: Any, *, replace: bool = False):
     """Check ``obj`` against the interface of ``kind`` (``surface``, ``switching``,
-    ``controller``, ``plant``, ``actuator``) and register it under ``obj.name``; returns ``obj``.
+    ``controller``, ``plant``, ``actuator``, ``disturbance``) and register it under ``obj.name``;
+    returns ``obj``.
 
     Raises:
         PluginError: a missing method or attribute, a malformed gain table, or a name already
@@ -200,6 +206,11 @@ def register_plant(obj, **kw):
 def register_actuator(obj, **kw):
     """Register an actuator (see :mod:`jaxsmc.dynamics.actuators`)."""
     return register("actuator", obj, **kw)
+
+
+def register_disturbance(obj, **kw):
+    """Register a kind of ``[disturbance]`` section (see :mod:`jaxsmc.dynamics.disturbances`)."""
+    return register("disturbance", obj, **kw)
 
 
 def lookup(kind: str, name: str):

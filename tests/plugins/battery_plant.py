@@ -58,6 +58,9 @@ class BatteryQuadrotor(Plant):
         ddrained = u[0] / (p.m * p.g * p.capacity)
         return jnp.concatenate([dx, ddrained[None]])
 
+    def scaled(self, params, mass, inertia, drag):
+        return quadrotor.scaled(params, mass, inertia, drag)  # the battery's own fields kept
+
     def build_params(self, section, dtype):
         return BatteryParams(**{k: np.asarray(v, dtype) for k, v in section.items() if k != "kind"})
 

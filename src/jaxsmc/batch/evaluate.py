@@ -258,11 +258,8 @@ def evaluate(
                 on_chunk(i, met)
         if progress is not None:
             progress(Progress(min((i + 1) * chunk, n), n, time.perf_counter() - t0))
-    merged = Metrics(
-        *(
-            np.concatenate([getattr(done[i], f) for i in range(n_chunks)], axis=-1)[..., :n]
-            for f in Metrics._fields
-        )
+    merged = jax.tree.map(
+        lambda *chunks: np.concatenate(chunks, axis=-1)[..., :n], *(done[i] for i in range(n_chunks))
     )
     return scen, merged
 

@@ -25,6 +25,8 @@ def columns(m: Metrics) -> dict[str, np.ndarray]:
     """Flat per-scenario metric columns (trailing axis = scenarios)."""
     cols = {"diverged": np.asarray(m.diverged), "t_div": np.asarray(m.t_div)}
     for name in PER_ERROR:
+        if getattr(m, name) is None:  # a controller's extra it does not have
+            continue
         for i, ch in enumerate(ERROR_CHANNELS):
             cols[f"{name}.{ch}"] = np.asarray(getattr(m, name))[i]
     for i, ch in enumerate(ERROR_CHANNELS):

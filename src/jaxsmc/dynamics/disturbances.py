@@ -9,6 +9,12 @@ controller does:
 * ``advance(state, k, dt) -> state`` after sample :math:`k`.
 
 Array fields carry trailing batch axes (none for one scenario).
+
+A config's ``[disturbance]`` section chooses a registered kind (a
+:class:`jaxsmc.contracts.DisturbanceKind`, ``kind = "sine"`` by default), which builds the
+disturbance from the section's fields; a scenario family that draws disturbances replaces it
+with its draws (:func:`jaxsmc.batch.scenarios.apply`).
+A new kind is registered with :func:`jaxsmc.registry.register_disturbance`.
 """
 
 from __future__ import annotations
@@ -17,8 +23,10 @@ from typing import Any
 
 import jax.numpy as jnp
 
+from .. import registry
 from .._pytree import Array, pytree_dataclass
-from ..contracts import Disturbance
+from .._schema import nonneg
+from ..contracts import Disturbance, DisturbanceKind
 from . import noise
 
 
@@ -35,6 +43,20 @@ class Sine(Disturbance):
     def __call__(self, t, state=()):
         v = self.amplitude * jnp.sin(self.omega * t)
         return jnp.broadcast_to(v, (6,) + jnp.shape(v))
+
+
+class SineKind(DisturbanceKind):
+    """``[disturbance] kind = "sine"``, the default: :class:`Sine` of ``amplitude`` (m/s², rad/s²)
+    and ``omega`` (rad/s)."""
+
+    name = "sine"
+    fields = {"amplitude": nonneg(), "omega": nonneg()}
+
+    def build(self, section: dict, arr) -> Sine:
+        return Sine(amplitude=arr(section["amplitude"]), omega=arr(section["omega"]))
+
+
+registry.register_disturbance(SineKind())
 
 
 @pytree_dataclass

@@ -63,6 +63,10 @@ class Quadrotor(Plant):
     def observe(x) -> jax.Array:
         return x
 
+    @staticmethod
+    def scaled(params, mass, inertia, drag):
+        return quadrotor.scaled(params, mass, inertia, drag)
+
 
 @dataclasses.dataclass(frozen=True)
 class RigidBody(Plant):
@@ -107,6 +111,10 @@ class RigidBody(Plant):
     @staticmethod
     def project(x):
         return rigid.normalize(x)
+
+    @staticmethod
+    def scaled(params, mass, inertia, drag):
+        return quadrotor.scaled(params, mass, inertia, drag)  # the principal inertias; Jxy.. kept
 
     def build_params(self, section: dict, dtype) -> rigid.RigidParams:
         arr = lambda v: np.asarray(v, dtype)  # noqa: E731

@@ -25,6 +25,8 @@ with :math:`a_1 = (J_y-J_z)/J_x`, :math:`a_2 = (J_z-J_x)/J_y`, :math:`a_3 = (J_x
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
@@ -86,6 +88,22 @@ class PlantParams(Eq1Coefficients):
     Jr: Array
     K: Array
     Omega_r: Array
+
+
+def scaled(p, mass, inertia, drag):
+    r"""``p`` (parameters with eq. (1)'s ``m``, ``Jx``, ``Jy``, ``Jz``, ``K``) with the mass times
+    :math:`1 + \delta_m` ``mass (*batch)``, the principal inertias times :math:`1 + \delta_J`
+    ``inertia (3, *batch)`` and the drag coefficients times :math:`1 + \delta_K`
+    ``drag (6 or 1, *batch)``: :meth:`jaxsmc.contracts.Plant.scaled` of eq. (1)'s plants."""
+    J = jnp.unstack(inertia)
+    return dataclasses.replace(
+        p,
+        m=p.m * (1 + mass),
+        Jx=p.Jx * (1 + J[0]),
+        Jy=p.Jy * (1 + J[1]),
+        Jz=p.Jz * (1 + J[2]),
+        K=p.K * (1 + drag),
+    )
 
 
 def coefficients(p: PlantParams) -> tuple:

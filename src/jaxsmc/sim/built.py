@@ -16,7 +16,6 @@ from ..control import references
 from ..control.gains import Gains
 from ..control.surrogates import EXACT, Ops
 from ..dynamics import actuators as _actuators
-from ..dynamics import disturbances
 from ..dynamics import plant as _plant
 from .config import _stage, check_tv_from, horizon_steps, substeps
 from .metrics import MetricParams
@@ -118,7 +117,9 @@ def build(raw: dict, dtype=None) -> Config:
         wn=arr(raw["command_filter"]["wn"]),
         x0=arr(s["x0"]),
         reference=ref_cls(**{k: arr(v) for k, v in r.items() if k != "kind"}),
-        disturbance=disturbances.Sine(**{k: arr(v) for k, v in raw["disturbance"].items()}),
+        disturbance=_stage(raw, "disturbance").build(
+            {k: v for k, v in raw["disturbance"].items() if k != "kind"}, arr
+        ),
         metrics=MetricParams(**{k: arr(v) for k, v in raw["metrics"].items()}),
         divergence_bound=arr(raw["termination"]["divergence_bound"]),
         sim=SimSettings(

@@ -29,6 +29,7 @@ from .._schema import pos as _pos
 from ..control import smc as _smc  # noqa: F401  (registers the built-in controllers)
 from ..control.references import REFERENCE_DEFAULTS, REFERENCE_FIELDS
 from ..dynamics import actuators as _actuators  # noqa: F401  (registers the built-in actuators)
+from ..dynamics import disturbances as _disturbances  # noqa: F401  (registers the disturbance kinds)
 from ..dynamics import plant as _plant  # noqa: F401  (registers the built-in plants)
 from .integrators import INTEGRATORS
 
@@ -55,14 +56,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "delay": Field("int", 0.0),
     },
     "termination": {"divergence_bound": _pos(), "tilt_bound": Field("real", 0.0, 180.0)},
-    "disturbance": {"amplitude": _nonneg(), "omega": _nonneg()},
     "command_filter": {"wn": _pos()},
     "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
     "scale": {"length": _pos(), "accel": _nonneg(), "ang_accel": _nonneg()},
 }
-"""The fixed sections. ``reference``, ``controller``, ``gains``, ``actuator`` and ``plant`` depend on
-the kinds chosen (:func:`fields_of`: a plant's ``fields``); ``sim.x0`` has the size of the plant's
-``x0_names``."""
+"""The fixed sections. ``reference``, ``controller``, ``gains``, ``actuator``, ``plant`` and
+``disturbance`` depend on the kinds chosen (:func:`fields_of`: a stage's ``fields``); ``sim.x0``
+has the size of the plant's ``x0_names``."""
 
 SECTIONS = (
     "plant",
@@ -95,7 +95,14 @@ non-finite input) and ``tilt_bound`` (degrees: a roll or pitch beyond it, a tumb
 check)."""
 MOVED = {"sim.divergence_bound": "termination.divergence_bound", "sim.tilt_bound": "termination.tilt_bound"}
 """Keys that moved to another section: an error names where they went."""
-KIND_DEFAULTS = {"controller": "smc", "plant": "quadrotor", "actuator": "ideal"}
+KIND_DEFAULTS = {"controller": "smc", "plant": "quadrotor", "actuator": "ideal", "disturbance": "sine"}
+STAGES = {
+    "controller": registry.CONTROLLERS,
+    "plant": registry.PLANTS,
+    "actuator": registry.ACTUATORS,
+    "disturbance": registry.DISTURBANCES,
+}
+"""The sections whose ``kind`` selects a registered stage, and its registry table."""
 SURFACES = registry.SURFACES  # the registered surfaces (callers of the flat layout read it here)
 
 
@@ -105,19 +112,14 @@ def _kind(raw: dict, section: str) -> str:
 
 def _stage(raw: dict, section: str):
     kind = _kind(raw, section)
-    table = {"controller": registry.CONTROLLERS, "plant": registry.PLANTS, "actuator": registry.ACTUATORS}[
-        section
-    ]
+    table = STAGES[section]
     if not isinstance(kind, str) or kind not in table:
         raise ConfigError(f"{section}.kind: expected one of {', '.join(table)}, got {kind!r}")
     return table[kind]
 
 
 def _kind_field(section: str) -> Field:
-    table = {"controller": registry.CONTROLLERS, "plant": registry.PLANTS, "actuator": registry.ACTUATORS}[
-        section
-    ]
-    return Field("str", choices=tuple(table))
+    return Field("str", choices=tuple(STAGES[section]))
 
 
 def _controller_fields(ctrl) -> dict[str, Field]:
@@ -145,10 +147,8 @@ def fields_of(raw: dict, section: str) -> dict[str, Field]:
         return {"kind": _kind_field("controller"), **_controller_fields(_stage(raw, "controller"))}
     if section == "gains":
         return {k: g.field for k, g in gain_specs(raw).items()}
-    if section == "actuator":
-        return {"kind": _kind_field("actuator"), **_stage(raw, "actuator").fields}
-    if section == "plant":
-        return {"kind": _kind_field("plant"), **_stage(raw, "plant").fields}
+    if section in ("actuator", "plant", "disturbance"):
+        return {"kind": _kind_field(section), **_stage(raw, section).fields}
     fields = dict(SCHEMA[section])
     if section == "sim":
         fields["x0"] = _any(len(_stage(raw, "plant").x0_names))
@@ -164,10 +164,8 @@ def _defaults(raw: dict, section: str) -> dict:
         out.update(_stage(raw, "controller").field_defaults)
     if section == "gains":
         out.update({k: g.default for k, g in gain_specs(raw).items() if g.default is not None})
-    if section == "actuator":
-        out.update(_stage(raw, "actuator").field_defaults)
-    if section == "plant":
-        out.update(_stage(raw, "plant").field_defaults)
+    if section in ("actuator", "plant", "disturbance"):
+        out.update(_stage(raw, section).field_defaults)
     return out
 
 
@@ -330,9 +328,9 @@ def parse_value(text: str):
 def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | dict) -> dict:
     """Apply ``KEY=VALUE`` overrides (``gains.lam1=[90,80,70,80,80,90]``, ``sim.T=5``) to a copy of
     ``raw``. Setting ``reference.kind`` resets the reference to that kind's defaults first; setting
-    ``controller.kind`` or ``actuator.kind`` resets that section (and, for a controller, the gains)
-    to the new kind's defaults; setting ``plant.kind`` keeps the keys the new kind has (the same
-    airframe as another model) and drops the others."""
+    ``controller.kind``, ``actuator.kind`` or ``disturbance.kind`` resets that section (and, for a
+    controller, the gains) to the new kind's defaults; setting ``plant.kind`` keeps the keys the
+    new kind has (the same airframe as another model) and drops the others."""
     raw = copy.deepcopy(raw)
     if isinstance(overrides, dict):
         items = list(overrides.items())
@@ -354,7 +352,7 @@ def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | di
                 )
             raw["reference"] = {"kind": value, **REFERENCE_DEFAULTS[value]}
             continue
-        if key in ("controller.kind", "actuator.kind"):
+        if key in ("controller.kind", "actuator.kind", "disturbance.kind"):
             if _kind(raw, section) != value:
                 raw[section] = {"kind": value}
                 _stage(raw, section)  # an unknown kind is named here

@@ -24,14 +24,18 @@ With :math:`N_v` valid samples (those before a divergence), :math:`t_k = k\,\Del
   :math:`K = 2RC/\Delta t`, :math:`RC = 1/(2\pi f_c)`; unit gain at Nyquist) over the energy of
   :math:`U_j - \bar U_j` (Welford variance).
 * ``effort``: :math:`\sum_k U_{j,k}^2\Delta t`; ``peak_U``: :math:`\max_k |U_{j,k}|`.
-* ``zeta1_end``: the adaptive switching gain :math:`\zeta_1` of each channel at the last valid
-  sample. The adaptation (eq. 13) raises it while :math:`|S| > \mu`; when sampling keeps
-  :math:`|S|` above :math:`\mu`, it grows for ever and the chattering with it, a drift that
-  short rollouts show here long before their chattering index does.
 * ``sat_share`` ``(1, *batch)``: share of the valid samples at which the actuator could not give
   the command (its ``saturated`` flag; 0 for an actuator without limits).
 * ``diverged``: a state or input became non-finite or some :math:`|x_i|` exceeded the divergence
   bound; ``t_div`` the time of the first such sample (``inf`` if none).
+
+A controller's own extra (None for a controller without one, and then absent from every table):
+
+* ``zeta1_end``: the adaptive switching gain :math:`\zeta_1` of each channel at the last valid
+  sample (:meth:`jaxsmc.contracts.Controller.adaptive_gains`). The adaptation (eq. 13) raises it
+  while :math:`|S| > \mu`; when sampling keeps :math:`|S|` above :math:`\mu`, it grows for ever
+  and the chattering with it, a drift that short rollouts show here long before their chattering
+  index does.
 """
 
 from __future__ import annotations
@@ -90,8 +94,8 @@ class Metrics(NamedTuple):
     peak_U: Array
     diverged: Array
     t_div: Array
-    zeta1_end: Array
     sat_share: Array
+    zeta1_end: Array | None = None
 
 
 ERROR_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
@@ -161,9 +165,9 @@ def update(acc: Accumulator, k, t, e, U, valid, mp: MetricParams, dt, saturated=
     return jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, acc)
 
 
-def finalize(acc: Accumulator, diverged, t_div, dt, zeta1) -> Metrics:
-    """Turn the accumulator and the final adaptive gain ``zeta1`` ``(6, *batch)`` into
-    :class:`Metrics` (formulas in the module docstring)."""
+def finalize(acc: Accumulator, diverged, t_div, dt, zeta1=None) -> Metrics:
+    """Turn the accumulator and the final adaptive gain ``zeta1`` ``(6, *batch)`` (None for a
+    controller without one) into :class:`Metrics` (formulas in the module docstring)."""
     n = jnp.maximum(acc.n, 1.0)
     Tv = n * dt
     still_out = acc.last_bad >= acc.n - 1.0
@@ -184,6 +188,6 @@ def finalize(acc: Accumulator, diverged, t_div, dt, zeta1) -> Metrics:
         peak_U=acc.peak_U,
         diverged=diverged,
         t_div=t_div,
-        zeta1_end=zeta1,
         sat_share=(acc.n_sat / n)[None],
+        zeta1_end=zeta1,
     )

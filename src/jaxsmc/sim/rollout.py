@@ -45,7 +45,7 @@ import jax.numpy as jnp
 
 from .. import registry
 from .._xla.tactics import cotangent_once, keep, vary_like
-from ..contracts import ControlOutput, no_adaptive_gains
+from ..contracts import ControlOutput
 from ..dynamics.plant import tracked_rows
 from . import metrics as M
 from .adjoint import Direct, segment_length
@@ -371,8 +371,6 @@ def init_carry(cfg: Config) -> Carry:
 
 def _finalize(cfg: Config, final: Carry) -> M.Metrics:
     zeta1 = cfg.controller.adaptive_gains(final.ctrl)
-    if zeta1 is None:  # a controller without adaptive gains
-        zeta1 = no_adaptive_gains(final.x)
     return M.finalize(final.acc, final.diverged, final.t_div, cfg.sim.dt, zeta1)
 
 

@@ -15,8 +15,9 @@ with every term passed through :func:`soft_cap` (``cost.term_cap``: linear up to
 times the paper's value, logarithmic above), :math:`\sigma` = softplus, :math:`P = \sum_{x,y,z}`
 ISE (or ITAE), :math:`A` the same over φ, θ, ψ, :math:`TV_j` the chattering index (total
 variation per second), :math:`E_j` the effort of input j and
-:math:`\zeta_{1,i}(T)` the adaptive switching gain at the end of the rollout (``w_adapt``: its
-drift, eq. 13, makes the chattering of a long run grow although a short one looks calm). The
+:math:`\zeta_{1,i}(T)` the adaptive switching gain at the end of the rollout (0 for a controller
+without one; ``w_adapt``: its drift, eq. 13, makes the chattering of a long run grow although a
+short one looks calm). The
 reported *tracking cost* is :math:`(w_p P/P_0 + w_a A/A_0)/(w_p + w_a)`.
 
 In training, with ``cost.chatter_from`` :math:`= t_c > 0`, :math:`TV_j` is the evaluation
@@ -72,7 +73,7 @@ def _raw_terms(m: Metrics, tc: dict, train: bool = False) -> dict:
         "attitude": jnp.sum(tr[3:], axis=0),
         "chatter": chatter,
         "effort": m.effort,
-        "adapt": m.zeta1_end,
+        "adapt": jnp.zeros_like(m.peak_e) if m.zeta1_end is None else m.zeta1_end,
         "safety": safety,
     }
 

@@ -4,7 +4,9 @@ validation does to the state (:func:`after_validation`), and :func:`train`, whic
 validation, rollback, checkpoints and resume.
 
 Optimiser: optax chain of global-norm clipping and Adam on a warm-up + cosine schedule, wrapped in
-``apply_if_finite`` (a step whose gradient is not finite is skipped and counted). Minibatches come
+``apply_if_finite`` (a step whose gradient is not finite is skipped and counted), then the
+step-size factor that every rollback halves (``optax.inject_hyperparams(optax.scale)``, its
+``step_size`` a hyperparameter in the optimiser's state). Minibatches come
 from the ``train`` split (reused ``reuse`` steps), a horizon curriculum lengthens rollouts, the
 exact controller is validated on the ``val`` split every ``val_every`` steps, and the best gains on
 validation are kept.
@@ -60,20 +62,49 @@ def make_optimizer(tc: dict):
         0.0, o["lr"], warm, max(o["steps"], warm + 1), end_value=0.1 * o["lr"]
     )
     inner = optax.chain(optax.clip_by_global_norm(o["clip"]), optax.adam(sched))
-    return optax.apply_if_finite(inner, max_consecutive_errors=o["steps"] + 1)
+    return optax.chain(
+        optax.apply_if_finite(inner, max_consecutive_errors=o["steps"] + 1),
+        optax.inject_hyperparams(optax.scale, hyperparam_dtype=np.float32)(step_size=1.0),
+    )
+
+
+def lr_scale(opt_state) -> float:
+    """The step-size factor of the optimiser state of :func:`make_optimizer` (1, halved by every
+    rollback)."""
+    return float(opt_state[1].hyperparams["step_size"])
+
+
+def with_lr_scale(opt_state, factor: float):
+    """``opt_state`` with the step-size factor ``factor`` (float32: a power of two stays exact)."""
+    scale = opt_state[1]
+    hyper = {**scale.hyperparams, "step_size": jnp.asarray(factor, np.float32)}
+    return (opt_state[0], scale._replace(hyperparams=hyper))
+
+
+def skipped(opt_state) -> int:
+    """The steps ``apply_if_finite`` skipped so far (non-finite gradients)."""
+    return int(opt_state[0].total_notfinite)
 
 
 class TrainState(NamedTuple):
-    """Everything the loop carries from one step to the next; a checkpoint holds all of it."""
+    """What the loop carries from one step to the next, arrays only; the records of the run
+    (:class:`Log`) are kept beside it, and a checkpoint holds both."""
 
-    step: int  # optimiser steps done
+    step: np.ndarray  # () int: optimiser steps done
     u: dict  # the unconstrained parameters (:mod:`jaxsmc.tuner.reparam`)
-    opt_state: optax.OptState  # the optimiser's state
-    best: dict | None  # best on validation so far: {"step", "val", "u" (nested lists)}
-    lr_scale: float  # step-size factor, halved by every rollback
-    w_chatter: float  # the chattering weight (the constraint's multiplier, dual_step)
-    history: list  # one row of HISTORY a step
-    gains_history: list  # the gains after every step, {name: list}
+    opt_state: optax.OptState  # the optimiser's state, the step-size factor in it (lr_scale)
+    w_chatter: np.ndarray  # () float64: the chattering weight (the constraint's multiplier)
+    best_step: np.ndarray  # () int: the step of the best gains on validation (-1: none yet)
+    best_u: dict  # those gains' unconstrained parameters
+    best_val: dict  # their validation (:meth:`Run.cost_of`), each value a () float64 array
+
+
+class Log(NamedTuple):
+    """The records of a run, beside its :class:`TrainState`: one row of ``HISTORY`` a step and
+    the gains after every step (``{name: list}``)."""
+
+    history: list
+    gains_history: list
 
 
 class Gradient(NamedTuple):
@@ -87,34 +118,45 @@ class Gradient(NamedTuple):
 
 
 def init_state(opt, u0: dict, w_chatter: float) -> TrainState:
+    """The state before the first step: no best gains yet (``best_step`` -1)."""
     return TrainState(
-        step=0,
+        step=np.asarray(0),
         u=u0,
         opt_state=opt.init(u0),
-        best=None,
-        lr_scale=1.0,
-        w_chatter=w_chatter,
-        history=[],
-        gains_history=[],
+        w_chatter=np.asarray(w_chatter, np.float64),
+        best_step=np.asarray(-1),
+        best_u=u0,
+        best_val={},
     )
 
 
+def with_best(state: TrainState, v: dict) -> TrainState:
+    """``state`` with its gains, validated as ``v``, the best so far."""
+    val = {k: np.asarray(x, np.float64) for k, x in v.items() if x is not None}
+    return state._replace(best_step=np.asarray(state.step), best_u=state.u, best_val=val)
+
+
+def best_val(state: TrainState) -> dict:
+    """The best gains' validation as Python numbers (``failures`` an int)."""
+    return {k: int(a) if k == "failures" else float(a) for k, a in state.best_val.items()}
+
+
 def train_step(state: TrainState, batch: Gradient, opt) -> tuple[TrainState, dict]:
-    """One optimiser step of ``opt`` from ``state`` along ``batch.grad``, scaled by
-    ``state.lr_scale``; returns the new state and the step's history row (validation columns
-    empty). Pure: nothing is written or logged."""
+    """One optimiser step of ``opt`` from ``state`` along ``batch.grad`` (the step-size factor is
+    the optimiser's last stage); returns the new state and the step's history row (validation
+    columns empty). Pure: nothing is written or logged."""
     gnorm = float(optax.tree.norm(batch.grad))
     updates, opt_state = opt.update(batch.grad, state.opt_state, state.u)
-    u = optax.apply_updates(state.u, jax.tree.map(lambda a: state.lr_scale * a, updates))
+    u = optax.apply_updates(state.u, updates)
     row = {
-        "step": state.step + 1,
+        "step": int(state.step) + 1,
         "horizon": batch.horizon,
         "loss": float(batch.loss),
         **{k: float(batch.terms[k]) for k in TERMS},
         "grad_norm": gnorm,
-        "skipped": int(opt_state.total_notfinite),
-        "lr_scale": state.lr_scale,
-        "w_chatter": state.w_chatter,
+        "skipped": skipped(opt_state),
+        "lr_scale": lr_scale(state.opt_state),
+        "w_chatter": float(state.w_chatter),
         "val_total": None,
         "val_tracking": None,
         "val_chatter": None,
@@ -122,7 +164,7 @@ def train_step(state: TrainState, batch: Gradient, opt) -> tuple[TrainState, dic
         "val_worst": None,
         "rolled_back": 0,
     }
-    return state._replace(step=state.step + 1, u=u, opt_state=opt_state), row
+    return state._replace(step=np.asarray(state.step + 1), u=u, opt_state=opt_state), row
 
 
 def after_validation(
@@ -143,18 +185,15 @@ def after_validation(
         "val_failures": v["failures"],
         "val_worst": v.get("worst"),
     }
-    state = state._replace(w_chatter=dual_step(state.w_chatter, v["chatter"], tc))
-    best = state.best
-    assert best is not None  # set by the first validation, before any step
-    if better(v, best["val"], tc["cost"]["chatter_cap"], limit):
-        return state._replace(best={"step": state.step, "val": v, "u": _lists(state.u)}), row
-    if o["rollback"] and (
-        v["failures"] > best["val"]["failures"] or v["total"] > o["rollback"] * best["val"]["total"]
-    ):
+    state = state._replace(w_chatter=np.asarray(dual_step(float(state.w_chatter), v["chatter"], tc)))
+    assert state.best_step >= 0  # set by the first validation, before any step
+    best = best_val(state)
+    if better(v, best, tc["cost"]["chatter_cap"], limit):
+        return with_best(state, v), row
+    if o["rollback"] and (v["failures"] > best["failures"] or v["total"] > o["rollback"] * best["total"]):
         state = state._replace(
-            u=_arrays(best["u"], dtypes),
-            opt_state=reset_moments(state.opt_state),
-            lr_scale=state.lr_scale * 0.5,
+            u=_arrays(state.best_u, dtypes),
+            opt_state=with_lr_scale(reset_moments(state.opt_state), 0.5 * lr_scale(state.opt_state)),
         )
         row["rolled_back"] = 1
     return state, row
@@ -204,10 +243,6 @@ def selection_limit(tc: dict, v0: dict) -> float | None:
     return slack * v0["total"] if slack else math.inf
 
 
-def _lists(u: dict) -> dict:
-    return {k: np.asarray(a).tolist() for k, a in u.items()}
-
-
 def _arrays(u: dict, dtypes: dict) -> dict:
     return {k: jnp.asarray(np.asarray(a), dtypes[k]) for k, a in u.items()}
 
@@ -236,73 +271,65 @@ def train(
     opt = make_optimizer(tc)
     u0 = start_u(run, u_start)
     dtypes = {k: a.dtype for k, a in u0.items()}
-    state = init_state(opt, u0, tc["cost"]["w_chatter"])
+    state, log = init_state(opt, u0, tc["cost"]["w_chatter"]), Log([], [])
     ck = out / "checkpoint.npz"
     if resume and ck.exists():
-        state = _restore(ck, state)
-        run.log(f"resuming at step {state.step} from {ck}")
-    t0 = time.perf_counter() - (state.history[-1]["wall_s"] if state.history else 0.0)
+        state, log = _restore(ck, state)
+        run.log(f"resuming at step {int(state.step)} from {ck}")
+    t0 = time.perf_counter() - (log.history[-1]["wall_s"] if log.history else 0.0)
     on_attack = tc["robust"]["select"] == "attack"
     limit = None
-    if state.best is None or on_attack:  # the starting gains are the first candidate
+    if state.best_step < 0 or on_attack:  # the starting gains are the first candidate
         run.log(
             f"validating the starting gains on {tc['scenarios']['val']} scenarios of {tc['eval']['T']:g} s "
             "(compiling the evaluator first: cached next time)"
         )
         v0 = validate_gains(run, u0)
-        if state.best is None:
-            state = state._replace(best={"step": 0, "val": v0, "u": _lists(u0)})
+        if state.best_step < 0:
+            state = with_best(state, v0)
         limit = selection_limit(tc, v0)
     horizon = None
-    while state.step < o["steps"]:
-        if run.horizon(state.step) != horizon:
-            horizon = run.horizon(state.step)
+    while (step := int(state.step)) < o["steps"]:
+        if run.horizon(step) != horizon:
             run.log(
-                f"step {state.step + 1}: compiling the gradient at horizon {horizon:g} s "
+                f"step {step + 1}: compiling the gradient at horizon {run.horizon(step):g} s "
                 "(once per horizon; cached next time)"
             )
-        loss, terms, g = run.value_and_grad(state.u, state.step, state.w_chatter)
-        state, row = train_step(state, Gradient(run.horizon(state.step), loss, terms, g), opt)
-        step = state.step
+        horizon = run.horizon(step)
+        loss, terms, g = run.value_and_grad(state.u, step, float(state.w_chatter))
+        state, row = train_step(state, Gradient(horizon, loss, terms, g), opt)
+        step += 1
         if step % o["val_every"] == 0 or step == o["steps"]:
             v = validate_gains(run, state.u)
             state, row = after_validation(state, v, row, tc, dtypes, limit)
             if row["rolled_back"]:
-                best = state.best
-                assert best is not None
                 run.log(
                     f"step {step}: validation {v['total']:.4g} with {v['failures']} diverged "
-                    f"(best {best['val']['total']:.4g} at step {best['step']}): rolled back to "
-                    f"the best gains, step size x{state.lr_scale:g}"
+                    f"(best {best_val(state)['total']:.4g} at step {int(state.best_step)}): rolled "
+                    f"back to the best gains, step size x{lr_scale(state.opt_state):g}"
                 )
         row["wall_s"] = time.perf_counter() - t0
-        state = state._replace(
-            history=[*state.history, row],
-            gains_history=[
-                *state.gains_history,
-                {k: a.tolist() for k, a in gain_values(state.u, params).items()},
-            ],
-        )
+        log.history.append(row)
+        log.gains_history.append({k: a.tolist() for k, a in gain_values(state.u, params).items()})
         if step % o["checkpoint_every"] == 0 or step == o["steps"]:
-            _save(out, state)
+            _save(out, state, log)
         if progress is not None:
             progress(row, o["steps"])
         if step >= 10 and row["skipped"] > o["max_skip_share"] * step:
-            _save(out, state)
+            _save(out, state, log)
             raise TuningError(
                 f"stopped at step {step}: {row['skipped']} of {step} steps had a "
                 f"non-finite gradient (more than optim.max_skip_share = "
                 f"{o['max_skip_share']}); try a smaller optim.lr or the 'smooth' surrogate"
             )
-    _write_history(out / "history.csv", state.history)
-    write_gains_history(out / "gains_history.npz", state.gains_history)
-    assert state.best is not None  # the first validation sets it
+    _write_history(out / "history.csv", log.history)
+    write_gains_history(out / "gains_history.npz", log.gains_history)
     return {
-        "u": _arrays(state.best["u"], dtypes),
-        "step": state.best["step"],
-        "val": state.best["val"],
+        "u": _arrays(state.best_u, dtypes),
+        "step": int(state.best_step),
+        "val": best_val(state),
         "final_u": state.u,
-        "history": state.history,
+        "history": log.history,
     }
 
 
@@ -311,40 +338,43 @@ def write_gains_history(path: Path, gh: list):
     write_npz(path, **{k: np.asarray([h[k] for h in gh]) for k in gh[0]} if gh else {})
 
 
-def _save(out: Path, state: TrainState):
-    """``checkpoint.npz`` and ``history.csv`` of ``state``."""
+def _save(out: Path, state: TrainState, log: Log):
+    """``checkpoint.npz`` (the state's arrays by name, the optimiser's leaves in tree order, the
+    log as JSON) and ``history.csv``."""
     arrays = {
-        "step": np.asarray(state.step),
-        "lr_scale": np.asarray(state.lr_scale),
-        "w_chatter": np.asarray(state.w_chatter),
+        "step": state.step,
+        "w_chatter": state.w_chatter,
+        "best_step": state.best_step,
         **{f"u.{k}": np.asarray(v) for k, v in state.u.items()},
+        **{f"best_u.{k}": np.asarray(v) for k, v in state.best_u.items()},
+        **{f"best_val.{k}": v for k, v in state.best_val.items()},
         **{f"opt.{i}": np.asarray(a) for i, a in enumerate(jax.tree.leaves(state.opt_state))},
-        "best": np.asarray(json.dumps(state.best)),
-        "history": np.asarray(json.dumps(state.history)),
-        "gains_history": np.asarray(json.dumps(state.gains_history)),
+        "history": np.asarray(json.dumps(log.history)),
+        "gains_history": np.asarray(json.dumps(log.gains_history)),
     }
     write_npz(out / "checkpoint.npz", **arrays)
-    _write_history(out / "history.csv", state.history)
+    _write_history(out / "history.csv", log.history)
 
 
-def _restore(path: Path, template: TrainState) -> TrainState:
-    """The state of a checkpoint; ``template`` (a fresh state) gives the optimiser state's
-    structure and dtypes."""
+def _restore(path: Path, template: TrainState) -> tuple[TrainState, Log]:
+    """The state and log of a checkpoint; ``template`` (a fresh state) gives the optimiser state's
+    structure and the dtypes."""
     z = np.load(path, allow_pickle=False)
     leaves, treedef = jax.tree.flatten(template.opt_state)
     opt_state = jax.tree.unflatten(
         treedef, [jnp.asarray(z[f"opt.{i}"]).astype(leaf.dtype) for i, leaf in enumerate(leaves)]
     )
-    return TrainState(
-        step=int(z["step"]),
-        u={k: jnp.asarray(z[f"u.{k}"]) for k in template.u},
+    group = lambda name: {k.split(".", 1)[1]: z[k] for k in z.files if k.startswith(name + ".")}  # noqa: E731
+    state = TrainState(
+        step=z["step"],
+        u={k: jnp.asarray(z[f"u.{k}"], a.dtype) for k, a in template.u.items()},
         opt_state=opt_state,
-        best=json.loads(str(z["best"])),
-        lr_scale=float(z["lr_scale"]),
-        w_chatter=float(z["w_chatter"]),
-        history=json.loads(str(z["history"])),
-        gains_history=json.loads(str(z["gains_history"])),
+        w_chatter=z["w_chatter"],
+        best_step=z["best_step"],
+        best_u={k: jnp.asarray(z[f"best_u.{k}"], a.dtype) for k, a in template.u.items()},
+        best_val=group("best_val"),
     )
+    return state, Log(json.loads(str(z["history"])), json.loads(str(z["gains_history"])))
 
 
 def _write_history(path, history, fields=HISTORY):

@@ -14,14 +14,17 @@ from .cost import better, chatter_estimate, dual_step, make_cost, normalizers, s
 from .loop import (
     HISTORY,
     Gradient,
+    Log,
     TrainState,
     after_validation,
     gain_values,
     init_state,
+    lr_scale,
     make_optimizer,
     reset_moments,
     train,
     train_step,
+    with_best,
 )
 from .report import gains_toml, heldout, heldout_markdown, report_markdown
 from .robust_es import cmaes_minmax
@@ -31,6 +34,7 @@ __all__ = [
     "HISTORY",
     "SCHEMA",
     "Gradient",
+    "Log",
     "Run",
     "TrainState",
     "TuningError",
@@ -47,6 +51,7 @@ __all__ = [
     "heldout",
     "heldout_markdown",
     "init_state",
+    "lr_scale",
     "make_cost",
     "make_optimizer",
     "normalizers",
@@ -58,4 +63,5 @@ __all__ = [
     "train",
     "train_step",
     "validate",
+    "with_best",
 ]

@@ -106,7 +106,9 @@ def run_evaluate(
 
     def save(i, met):
         if is_writer():
-            write_npz(chunk_dir / f"chunk_{i:05d}.npz", **met._asdict())
+            write_npz(
+                chunk_dir / f"chunk_{i:05d}.npz", **{k: v for k, v in met._asdict().items() if v is not None}
+            )
 
     log(
         f"evaluating {scenarios} '{family}' scenarios of split '{split}' (seed {seed}) on "
@@ -180,7 +182,7 @@ def _resume(out: Path, manifest: dict, chunk_dir: Path, log) -> dict:
         )
     for f in sorted(chunk_dir.glob("chunk_*.npz")):
         z = np.load(f)
-        done[int(f.stem.split("_")[1])] = Metrics(*(z[k] for k in Metrics._fields))
+        done[int(f.stem.split("_")[1])] = Metrics(**{k: z[k] for k in Metrics._fields if k in z})
     if done:
         log(f"resuming: {len(done)} chunk(s) already in {chunk_dir}")
     return done
