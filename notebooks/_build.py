@@ -76,7 +76,7 @@ reported with its time, and its curves end there.""",
             "code",
             """# the command filter bandwidth matters: much lower values destabilise the paper loop
 for wn in (200.0, 50.0, 20.0):
-    m = experiment.run(jaxsmc.load("paper", overrides=[f"sim.T={T}", f"command_filter.wn={wn}"]))["metrics"]
+    m = experiment.run(jaxsmc.load("paper", overrides=[f"sim.T={T}", f"controller.wn={wn}"]))["metrics"]
     print(f"wn = {wn:5.0f} rad/s: " + (f"diverged at {m['t_div']:.3f} s" if m["diverged"] else
           f"y RMSE {m['errors']['y']['rmse']:.4f} m"))""",
         ),

@@ -35,7 +35,7 @@ def test_paper_preset_holds_every_spec_value():
     assert g["mu"] == [0.04] * 3 + [0.05] * 3 and g["tau"] == [1, 1, 1, 0.8, 0.8, 0.8]
     assert g["zetam"] == g["eta"] == [1.8] * 3 + [0.2] * 3 and g["zeta1_0"] == [0.015] * 6
     assert g["beta"] == [2, 10, 5, 10, 10, 5] and g["lam_t"] == [0.5] + [0.9] * 5
-    assert raw["command_filter"]["wn"] == 200 and raw["sim"]["dt"] == 0.001 and raw["sim"]["T"] == 20
+    assert raw["controller"]["wn"] == 200 and raw["sim"]["dt"] == 0.001 and raw["sim"]["T"] == 20
 
 
 def test_rejects_negative_gain():

@@ -74,15 +74,15 @@ def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields(fam
     cfg = _cfg(T=0.1)
     sc = S.sample(S.split_key(0, "train"), families.load_spec(family), 8)
     cost = lambda m: jnp.sum(m.ise, 0) + 1e-3 * jnp.sum(m.tv_rate, 0)  # noqa: E731
-    vg = E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, tile=2, wrt=("gains", "wn"))
+    vg = E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, tile=2)
     val, g = vg(cfg, sc)
-    assert set(g) == {"gains", "wn"}
+    assert set(g) == {"gains", "controller_leaves"}  # the default: what a tuning changes
 
-    def ref(gains, wn):
-        m = jaxsmc.rollout(S.apply(dataclasses.replace(cfg, gains=gains, wn=wn), sc), store=False).metrics
-        return jnp.mean(cost(m))
+    def ref(gains, own):
+        c = dataclasses.replace(cfg, gains=gains, controller_leaves=own)
+        return jnp.mean(cost(jaxsmc.rollout(S.apply(c, sc), store=False).metrics))
 
-    v_ref, (g_gains, g_wn) = jax.value_and_grad(ref, argnums=(0, 1))(cfg.gains, cfg.wn)
+    v_ref, (g_gains, g_own) = jax.value_and_grad(ref, argnums=(0, 1))(cfg.gains, cfg.controller_leaves)
     # With measurement noise the sharded, tiled run and the plain one differ by 6e-9 relative in
     # value and by up to 2e-4 on the smallest gradient components (1.6e-9 absolute). The forward
     # pass alone differs as much (the evaluator; also the same rollout under jit against eager):
@@ -100,7 +100,7 @@ def test_sharded_gradient_equals_plain_gradient_of_the_differentiated_fields(fam
     np.testing.assert_allclose(float(val), float(v_ref), rtol=rv)
     for a, b in zip(jax.tree.leaves(g["gains"]), jax.tree.leaves(g_gains)):
         close(a, b)
-    close(g["wn"], g_wn)
+    close(g["controller_leaves"].wn, g_own.wn)
     assert any(np.any(np.asarray(a) != 0) for a in jax.tree.leaves(g["gains"]))
     with pytest.raises(ValueError, match="wrt: not config fields: gain"):
         E.make_value_and_grad(cfg, sc, jax.devices()[:2], cost, wrt=("gain",))

@@ -109,7 +109,7 @@ def test_config_of_the_pid():
     assert pid == switched
     assert pid["gains"] == {k: g.default for k, g in GAINS.items()}
     paper = load("paper")
-    for section in ("plant", "sim", "reference", "disturbance", "command_filter", "metrics"):
+    for section in ("plant", "sim", "reference", "disturbance", "metrics"):
         assert pid[section] == paper[section], section
     assert isinstance(jaxsmc.build(pid).controller, CascadedPID)
     assert set(GAINS) == {"kp", "kv", "ki", "kd", "wd", "i_max"}

@@ -27,7 +27,7 @@ def test_first_five_seconds_agree(surface):
 @pytest.mark.parametrize("surface,amplitude,T,wn", [("itsmc", 2.5, 3.0, 200.0), ("tsmc", 0.0, 2.0, 150.0)])
 def test_agreement_under_overrides(surface, amplitude, T, wn):
     ref = R.simulate(surface, T=T, amplitude=amplitude, wn=wn)
-    res = _jaxsmc(surface, [f"sim.T={T}", f"disturbance.amplitude={amplitude}", f"command_filter.wn={wn}"])
+    res = _jaxsmc(surface, [f"sim.T={T}", f"disturbance.amplitude={amplitude}", f"controller.wn={wn}"])
     assert res.traj.x.shape == (round(T / 1e-3), 12)
     for k in KEYS:
         np.testing.assert_allclose(np.asarray(getattr(res.traj, k)), ref[k], atol=1e-6, rtol=0, err_msg=k)

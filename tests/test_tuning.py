@@ -37,6 +37,35 @@ def test_reparam_round_trips_and_respects_bounds():
         R.to_u(np.full(6, 300.0), params[0])
 
 
+def test_wn_is_the_sliding_mode_controllers_own_tuned_parameter(tmp_path):
+    """``wn`` is a ``[controller]`` field of the sliding-mode cascade, a leaf of
+    ``Config.controller_leaves`` that a tuning sets; the PID has none to tune; the old
+    ``[command_filter]`` is an error naming the new place, in a config and in a gains file."""
+    from jaxsmc.sim import gains_file
+    from jaxsmc.sim.config import tunable_specs, validate
+
+    raw = jaxsmc.load("paper", overrides=["controller.wn=150"])
+    cfg = jaxsmc.build(raw, np.float64)
+    assert float(cfg.controller_leaves.wn) == 150.0 and "wn" not in cfg.gains
+    (p,) = R.make_params(["wn"], {}, tunable_specs(raw))
+    tuned = R.apply(cfg, (p,), {"wn": jnp.asarray(R.to_u(300.0, p))})
+    assert float(tuned.controller_leaves.wn) == pytest.approx(300.0, rel=1e-12)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.all(a == b)), tuned.gains, cfg.gains))
+    with pytest.raises(ConfigError, match="'wn' is not a tunable gain"):
+        R.make_params(["wn"], {}, tunable_specs(jaxsmc.load("pid")))
+    with pytest.raises(ConfigError, match="command_filter.wn: moved to controller.wn"):
+        jaxsmc.load("paper", overrides=["command_filter.wn=100"])
+    with pytest.raises(ConfigError, match="command_filter.wn: moved to controller.wn"):
+        validate({**raw, "command_filter": {"wn": 100.0}})
+    old = tmp_path / "old.toml"
+    old.write_text("[gains]\nlam1 = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n[command_filter]\nwn = 100.0\n")
+    with pytest.raises(ConfigError, match=r"\[command_filter\] wn moved to \[controller\] wn"):
+        gains_file.apply_gains_file(raw, old)
+    new = tmp_path / "new.toml"
+    new.write_text("[gains]\nlam1 = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n[controller]\nwn = 100.0\n")
+    assert gains_file.apply_gains_file(raw, new)["controller"]["wn"] == 100.0
+
+
 @pytest.mark.parametrize(
     "names,bounds,needle",
     [

@@ -263,13 +263,24 @@ class Controller(Stage):
     ``logged`` (signals kept in a stored trajectory; ``("e",)``), ``surface`` (the name of its
     sliding surface; None), :meth:`adaptive_gains` (none),
     the ``[controller]`` section's ``fields``, ``field_defaults``, :meth:`choices` and
-    :meth:`validate`.
+    :meth:`validate`; its own parameters (``PARAMS``, none), leaves that a tuning changes like the
+    gains but that are not gains of the channels (the sliding-mode cascade's command-filter
+    :math:`\omega_n`): ``[controller]`` fields that :meth:`build_params` makes into a pytree
+    (``Config.controller_leaves``).
     """
 
     REQUIRED = ("name", "gain_specs", "from_config", "params", "init", "step")
 
     fields: ClassVar[dict[str, Field]] = {}
     field_defaults: ClassVar[dict[str, Any]] = {}
+    PARAMS: ClassVar[dict] = {}
+    """Its own parameters: ``[controller]`` field name -> :class:`~jaxsmc.control.gains.GainSpec`
+    (``bounds`` None: not tuned)."""
+
+    def build_params(self, section: dict, dtype) -> Any:
+        """The pytree of its ``PARAMS`` from a validated ``[controller]`` section (default: none,
+        ``()``); a dataclass whose fields are the ``PARAMS`` names."""
+        return ()
 
     @property
     def logged(self) -> tuple[str, ...]:

@@ -273,7 +273,7 @@ def make_value_and_grad(
     tile: int = GRAD_TILE,
     has_aux: bool = False,
     n_args: int = 0,
-    wrt: tuple[str, ...] = ("gains", "wn"),
+    wrt: tuple[str, ...] = ("gains", "controller_leaves"),
     apply: Callable | None = None,
 ) -> OnMesh:
     """Compiled ``(cfg, scenarios, *args) -> (value, {field: d value / d cfg.field})`` where
@@ -283,9 +283,10 @@ def make_value_and_grad(
     automatic, None = none).
 
     Only the config fields named in ``wrt`` are differentiated (default: the controller's gains
-    and the command filter's ωn, everything a tuning can change); the rest (plant, reference,
-    disturbance, ...) is held constant, so the backward pass computes no cotangent for it. The
-    ``n_args`` extra arguments (e.g. cost weights) are traced and replicated, not differentiated:
+    and its own parameters, the command filter's ωn, everything a tuning can change); the rest
+    (plant, reference, disturbance, ...) is held constant, so the backward pass computes no
+    cotangent for it. The ``n_args`` extra arguments (e.g. cost weights) are traced and
+    replicated, not differentiated:
     a new value does not recompile.
 
     ``apply(cfg, scenarios)`` builds the batched config (default

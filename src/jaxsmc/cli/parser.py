@@ -53,7 +53,7 @@ def _common(full_config: bool = True) -> _Parser:
     _set_option(
         g,
         "override a config field by dotted name, e.g. sim.T=5 "
-        "gains.lam1=[90,80,70,80,80,90] disturbance.amplitude=2 command_filter.wn=100",
+        "gains.lam1=[90,80,70,80,80,90] disturbance.amplitude=2 controller.wn=100",
     )
     g.add_argument(
         "--gains",

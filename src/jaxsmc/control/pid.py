@@ -34,8 +34,8 @@ turns :math:`u` into :math:`U_1, \phi_d, \theta_d`; :math:`\psi_d` is the refere
 
 where the feed-forward :math:`(\dot\eta^{ff}, \ddot\eta^{ff})` is the reference's yaw rate and
 acceleration on :math:`\psi` and zero on :math:`\phi, \theta` (the commanded roll and pitch are
-not differentiated, as in PX4's attitude loop; the sliding-mode cascade's command filter is not
-used, ``command_filter.wn`` is ignored). The yaw error is not wrapped to :math:`(-\pi, \pi]`.
+not differentiated, as in PX4's attitude loop; the PID has no command filter). The yaw error is
+not wrapped to :math:`(-\pi, \pi]`.
 
 **The inner PID** (the same law in each of the six channels, gains per channel):
 

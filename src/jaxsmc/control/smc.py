@@ -15,7 +15,8 @@ Position channel :math:`i \in \{x,y,z\}`: :math:`u_p = m\,(a_{eq} + u_{sw})` wit
 (:func:`jaxsmc.control.base.attitude_command`) gives :math:`U_1, \phi_d, \theta_d`.
 
 Command filter (reading) for :math:`\phi_d, \theta_d`: :math:`\ddot\phi_f = \omega_n^2(\phi_d - \phi_f)
-- 2\omega_n\dot\phi_f`, started at :math:`(\phi_d(0), 0)`. Attitude channel
+- 2\omega_n\dot\phi_f`, started at :math:`(\phi_d(0), 0)`; :math:`\omega_n` (rad/s) is the
+controller's own parameter, ``[controller] wn`` (:class:`CommandFilter`, tuned like a gain). Attitude channel
 :math:`i \in \{\phi,\theta,\psi\}` tracks :math:`(\phi_f, \theta_f, \psi_d)`:
 :math:`U_{2,3,4} = (a_{eq} + u_{sw})/f_{1,2,3}` with :math:`a_{eq} = \ddot r_i + c_i\omega_i
 - \text{coupling}_i + \text{acc\_corr}_i` (eqs. 10, 12).
@@ -50,9 +51,10 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import registry
-from .._pytree import pytree_dataclass
+from .._pytree import Array, pytree_dataclass
 from .._schema import ConfigError, Field, pos
 from ..contracts import Controller, ControlOutput
 from ..dynamics.quadrotor import PlantParams, coupling
@@ -72,9 +74,20 @@ from .base import (
     position_feedforward,
     reference,
 )
-from .gains import Gains
+from .gains import Gains, GainSpec
 from .surrogates import EXACT, Ops
 from .switching import STState
+
+WN_BOUNDS = (20.0, 2000.0)
+"""The command filter's default tuning bounds, rad/s."""
+
+
+@pytree_dataclass
+class CommandFilter:
+    """The cascade's own parameter (``[controller] wn``): the natural frequency ``wn`` (rad/s,
+    a scalar, or ``(*batch)``) of the critically damped filter of the attitude command."""
+
+    wn: Array
 
 
 @pytree_dataclass
@@ -84,7 +97,7 @@ class ControllerParams:
 
     gains: Gains
     plant: PlantParams
-    wn: jax.Array
+    wn: Array
     limits: Limits | None = None
 
 
@@ -125,6 +138,9 @@ class SlidingMode(Controller):
     tilt_yaw: str = "reference"
 
     name = "smc"
+    PARAMS = {
+        "wn": GainSpec(pos(), WN_BOUNDS, 200.0, doc=r"\omega_n, the command filter's frequency, rad/s"),
+    }
     fields = {
         "surface": Field("str"),
         "switching": Field("str"),
@@ -180,9 +196,16 @@ class SlidingMode(Controller):
             tilt_yaw=section["tilt_yaw"],
         )
 
+    @staticmethod
+    def build_params(section: dict, dtype) -> CommandFilter:
+        return CommandFilter(wn=np.asarray(section["wn"], dtype))
+
     def params(self, cfg) -> ControllerParams:
         return ControllerParams(
-            cfg.gains, nominal_plant(cfg), cfg.wn, limits_of(cfg, self.tilt_max, self.limits)
+            cfg.gains,
+            nominal_plant(cfg),
+            cfg.controller_leaves.wn,
+            limits_of(cfg, self.tilt_max, self.limits),
         )
 
     @property

@@ -61,7 +61,8 @@ class Config:
     ``plant`` the true plant's parameters; ``nominal`` (defaults to ``plant``) the model the
     controller uses; ``actuator_params`` the true actuator's and ``nominal_actuator`` (defaults
     to ``actuator_params``) what the controller's limits assume; ``gains`` the controller's
-    gains; ``wn`` the command-filter frequency; ``x0``, ``reference``, ``disturbance``,
+    gains; ``controller_leaves`` its own parameters (``Controller.build_params``: the
+    sliding-mode cascade's command-filter ``wn``); ``x0``, ``reference``, ``disturbance``,
     ``metrics``, ``divergence_bound``;
     ``noise`` (a :class:`~jaxsmc.dynamics.disturbances.MeasurementNoise` or None) corrupts what
     the controller sees; ``sensing_delay`` (s, per scenario, or None; at most
@@ -73,7 +74,6 @@ class Config:
 
     plant: Any
     gains: Gains
-    wn: Array
     x0: Array
     reference: Any
     disturbance: Any
@@ -84,6 +84,7 @@ class Config:
     model: Any = _plant.Quadrotor()
     actuator: Any = _actuators.Ideal()
     actuator_params: Any = ()
+    controller_leaves: Any = ()
     nominal: Any = None
     nominal_actuator: Any = None
     noise: Any = None
@@ -111,10 +112,10 @@ def build(raw: dict, dtype=None) -> Config:
     ref_cls = references.REFERENCES[r["kind"]]
     actuator = _stage(raw, "actuator")
     model = _stage(raw, "plant")
+    controller = _stage(raw, "controller")
     return Config(
         plant=model.build_params(p, dtype),
         gains=Gains({k: arr(v) for k, v in raw["gains"].items()}),
-        wn=arr(raw["command_filter"]["wn"]),
         x0=arr(s["x0"]),
         reference=ref_cls(**{k: arr(v) for k, v in r.items() if k != "kind"}),
         disturbance=_stage(raw, "disturbance").build(
@@ -130,7 +131,8 @@ def build(raw: dict, dtype=None) -> Config:
             delay=s["delay"],
             tilt_bound=raw["termination"]["tilt_bound"],
         ),
-        controller=_stage(raw, "controller").from_config(raw["controller"]),
+        controller=controller.from_config(raw["controller"]),
+        controller_leaves=controller.build_params(raw["controller"], dtype),
         model=model,
         actuator=actuator.from_config(raw["actuator"]),
         scale=ScenarioScale(**{k: arr(v) for k, v in raw["scale"].items()}),

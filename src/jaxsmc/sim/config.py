@@ -1,7 +1,8 @@
 """Configurations: TOML presets in the package, validated on load, built into pytrees.
 
-A raw configuration is a nested ``dict`` of sections (``plant``, ``sim``, ``reference``,
-``disturbance``, ``command_filter``, ``controller``, ``gains``, ``metrics``). :func:`load` reads a
+A raw configuration is a nested ``dict`` of sections (:data:`SECTIONS`: ``plant``, ``sim``,
+``termination``, ``reference``, ``disturbance``, ``controller``, ``gains``, ``metrics``,
+``actuator``, ``scale``). :func:`load` reads a
 preset or file, applies ``--set``-style overrides and a gains file, and validates every field against
 :data:`SCHEMA` (names, types, lengths, ranges), raising :class:`ConfigError` with the dotted field
 name. :func:`jaxsmc.sim.built.build` turns a validated dict into a
@@ -56,7 +57,6 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "delay": Field("int", 0.0),
     },
     "termination": {"divergence_bound": _pos(), "tilt_bound": Field("real", 0.0, 180.0)},
-    "command_filter": {"wn": _pos()},
     "metrics": {"tol": _pos(), "cutoff_hz": _pos(), "tv_from": _nonneg()},
     "scale": {"length": _pos(), "accel": _nonneg(), "ang_accel": _nonneg()},
 }
@@ -69,7 +69,6 @@ SECTIONS = (
     "sim",
     "termination",
     "disturbance",
-    "command_filter",
     "controller",
     "gains",
     "metrics",
@@ -93,7 +92,11 @@ integration step, s; 0 means ``sim.dt``: the controller and the plant at one rat
 divergence (``[termination]``): ``divergence_bound`` (any state component beyond it, or a
 non-finite input) and ``tilt_bound`` (degrees: a roll or pitch beyond it, a tumble; 0: no such
 check)."""
-MOVED = {"sim.divergence_bound": "termination.divergence_bound", "sim.tilt_bound": "termination.tilt_bound"}
+MOVED = {
+    "sim.divergence_bound": "termination.divergence_bound",
+    "sim.tilt_bound": "termination.tilt_bound",
+    "command_filter.wn": "controller.wn",
+}
 """Keys that moved to another section: an error names where they went."""
 KIND_DEFAULTS = {"controller": "smc", "plant": "quadrotor", "actuator": "ideal", "disturbance": "sine"}
 STAGES = {
@@ -123,10 +126,13 @@ def _kind_field(section: str) -> Field:
 
 
 def _controller_fields(ctrl) -> dict[str, Field]:
+    """A controller's ``[controller]`` schema: its fields (with the registry's choices) and its
+    own parameters (``PARAMS``)."""
     choices = ctrl.choices()
-    return {
+    fields = {
         k: dataclasses.replace(f, choices=tuple(choices.get(k, f.choices))) for k, f in ctrl.fields.items()
     }
+    return {**fields, **{k: g.field for k, g in ctrl.PARAMS.items()}}
 
 
 def gain_specs(raw: dict) -> dict:
@@ -134,6 +140,12 @@ def gain_specs(raw: dict) -> dict:
     ctrl = _stage(raw, "controller")
     section = {**ctrl.field_defaults, **raw.get("controller", {})}
     return ctrl.gain_specs(section)
+
+
+def tunable_specs(raw: dict) -> dict:
+    """What a tuning of ``raw``'s controller may change (name -> GainSpec): its gains and its own
+    parameters (``PARAMS``: the sliding-mode cascade's ``wn``)."""
+    return {**gain_specs(raw), **_stage(raw, "controller").PARAMS}
 
 
 def fields_of(raw: dict, section: str) -> dict[str, Field]:
@@ -161,7 +173,9 @@ def _defaults(raw: dict, section: str) -> dict:
     out: dict[str, Any] = {"kind": KIND_DEFAULTS[section]} if section in KIND_DEFAULTS else {}
     out.update(FIELD_DEFAULTS.get(section, {}))
     if section == "controller":
-        out.update(_stage(raw, "controller").field_defaults)
+        ctrl = _stage(raw, "controller")
+        out.update({k: g.default for k, g in ctrl.PARAMS.items() if g.default is not None})
+        out.update(ctrl.field_defaults)
     if section == "gains":
         out.update({k: g.default for k, g in gain_specs(raw).items() if g.default is not None})
     if section in ("actuator", "plant", "disturbance"):
@@ -180,6 +194,9 @@ def validate(raw: dict) -> dict:
     if not isinstance(raw, dict):
         raise ConfigError("configuration: expected a table of sections")
     for section in raw:
+        for key in raw[section] if isinstance(raw[section], dict) else ():
+            if f"{section}.{key}" in MOVED and section not in SECTIONS:
+                raise ConfigError(f"{section}.{key}: moved to {MOVED[f'{section}.{key}']}")
         if section not in SECTIONS:
             raise ConfigError(f"unknown section {section!r}; known sections: {', '.join(SECTIONS)}")
     raw = {**{k: v for k, v in OPTIONAL.items() if k not in raw}, **raw}
@@ -339,6 +356,8 @@ def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | di
     items = sorted(items, key=lambda kv: not kv[0].endswith(".kind"))
     for key, value in items:
         parts = key.split(".")
+        if key in MOVED:
+            raise ConfigError(f"{key}: moved to {MOVED[key]}")
         if len(parts) != 2 or parts[0] not in SECTIONS:
             raise ConfigError(
                 f"unknown key {key!r}; keys are SECTION.FIELD with SECTION in {', '.join(SECTIONS)}"

@@ -14,18 +14,21 @@ from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from .config import ConfigError, _kind, _say_once, gain_specs, read_toml
+from .config import ConfigError, _kind, _say_once, _stage, gain_specs, read_toml
 
 
 def apply_gains_file(raw: dict, path: str | Path) -> dict:
     """Override ``[gains]`` (any subset) from a gains TOML file such as a tuning run's ``gains.toml``;
-    an optional ``[command_filter]`` table sets ``wn``; ``[meta]`` is informational."""
+    an optional ``[controller]`` table sets the controller's own tuned parameters (its ``PARAMS``:
+    the sliding-mode cascade's ``wn``); ``[meta]`` is informational."""
     data = read_toml(path, "gains file")
     for section in data:
-        if section not in ("gains", "command_filter", "meta"):
+        if section == "command_filter":
+            raise ConfigError(f"gains file {str(path)!r}: [command_filter] wn moved to [controller] wn")
+        if section not in ("gains", "controller", "meta"):
             raise ConfigError(
                 f"gains file {str(path)!r}: unknown section {section!r} "
-                "(expected [gains], optionally [command_filter] and [meta])"
+                "(expected [gains], optionally [controller] and [meta])"
             )
     gains = data.get("gains")
     if not isinstance(gains, dict) or not gains:
@@ -37,10 +40,14 @@ def apply_gains_file(raw: dict, path: str | Path) -> dict:
         if key not in gain_specs(raw):
             raise ConfigError(f"gains file {str(path)!r}: unknown key gains.{key!r}")
         raw["gains"][key] = value
-    for key, value in data.get("command_filter", {}).items():
-        if key != "wn":
-            raise ConfigError(f"gains file {str(path)!r}: unknown key command_filter.{key!r}")
-        raw["command_filter"]["wn"] = value
+    own = _stage(raw, "controller").PARAMS
+    for key, value in data.get("controller", {}).items():
+        if key not in own:
+            raise ConfigError(
+                f"gains file {str(path)!r}: controller.{key!r} is not a tuned parameter of the "
+                f"controller (those are: {', '.join(own) or 'none'})"
+            )
+        raw.setdefault("controller", {})[key] = value
     return raw
 
 

@@ -37,7 +37,7 @@ from typing import Any
 from ..batch import families
 from ..batch.long_horizon import WINDOW as LONG_WINDOW
 from ..control import surrogates
-from ..sim.config import ConfigError, gain_specs, load
+from ..sim.config import ConfigError, load, tunable_specs
 from . import reparam as R
 
 SCHEMA: dict[str, dict[str, Any]] = {
@@ -305,7 +305,7 @@ def base_raw(tc: dict, T: float | None = None, train: bool = False) -> dict:
 def tuned_params(tc: dict) -> tuple:
     """The tuned parameters (:func:`jaxsmc.tuner.reparam.make_params`) of ``tune.params`` and
     ``tune.bounds``, from the gain table of the base config's controller."""
-    return R.make_params(tc["tune"]["params"], tc["tune"]["bounds"], gain_specs(base_raw(tc)))
+    return R.make_params(tc["tune"]["params"], tc["tune"]["bounds"], tunable_specs(base_raw(tc)))
 
 
 def controller_name(tc: dict) -> str:

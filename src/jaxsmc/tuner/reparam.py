@@ -1,16 +1,19 @@
 r"""Bounded reparameterisation of the tuned gains.
 
-Each tuned parameter is a 6-vector (one value per channel; ``wn`` is a scalar) kept strictly inside
-its bounds ``[lo, hi]`` by optimising an unconstrained :math:`u`:
+Each tuned parameter (a 6-vector gain, one value per channel, or one of the controller's own
+parameters, such as the scalar ``wn``) is kept strictly inside its bounds ``[lo, hi]`` by
+optimising an unconstrained :math:`u`:
 
 * positive gains (``log``): :math:`p = \exp\!\big(\ln lo + (\ln hi - \ln lo)\,\sigma(u)\big)`,
   a sigmoid in log space, so steps are relative changes;
 * exponents (``sigmoid``: γ1, γ2 and the TSMC λ, which must stay in (0, 1)):
   :math:`p = lo + (hi - lo)\,\sigma(u)`.
 
-What is tunable, each gain's kind and its default bounds come from the controller's gain table
-(:class:`~jaxsmc.control.gains.GainSpec`: ``bounds`` None means not tunable; a gain bounded above
-is an exponent); ``wn``, the command filter's frequency, is tunable too.
+What is tunable, each parameter's kind and its default bounds come from the controller's tables
+(:func:`jaxsmc.sim.config.tunable_specs`: its gains and its own ``PARAMS``, each a
+:class:`~jaxsmc.control.gains.GainSpec`: ``bounds`` None means not tunable; one bounded above is
+an exponent): for the sliding-mode cascade, the gains of its laws and the command filter's
+``wn``.
 
 :func:`to_u` is the exact inverse on the open interval.
 """
@@ -26,22 +29,20 @@ import numpy as np
 from .._schema import ConfigError
 from ..control.smc import SlidingMode
 
-WN_BOUNDS = (20.0, 2000.0)  # rad/s, the command filter's frequency (not a gain of a law)
-
 
 def _smc_specs() -> dict:
-    return SlidingMode.gain_specs({"surface": "itsmc", "switching": "adaptive_st"})
+    return {**SlidingMode.gain_specs({"surface": "itsmc", "switching": "adaptive_st"}), **SlidingMode.PARAMS}
 
 
 def tunable(specs: dict | None = None) -> tuple[str, ...]:
-    """The tunable names of a gain table (default: the sliding-mode cascade's), and ``wn``."""
+    """The tunable names of a table of ``specs`` (default: the sliding-mode cascade's)."""
     specs = _smc_specs() if specs is None else specs
-    return tuple(n for n, g in specs.items() if g.bounds is not None) + ("wn",)
+    return tuple(n for n, g in specs.items() if g.bounds is not None)
 
 
 def default_bounds(specs: dict | None = None) -> dict:
     specs = _smc_specs() if specs is None else specs
-    return {**{n: g.bounds for n, g in specs.items() if g.bounds is not None}, "wn": WN_BOUNDS}
+    return {n: g.bounds for n, g in specs.items() if g.bounds is not None}
 
 
 def exponents(specs: dict | None = None) -> tuple[str, ...]:
@@ -125,20 +126,30 @@ def values(u: dict, params) -> dict:
     return {p.name: from_u(u[p.name], p) for p in params}
 
 
-FIELDS = ("gains", "wn")  # the config fields that :func:`apply` sets (all a tuning can change)
+FIELDS = ("gains", "controller_leaves")  # the config fields that :func:`apply` sets
 
 
 def apply(cfg, params, u: dict):
-    """``cfg`` with the tuned parameters set from ``u`` (others unchanged)."""
+    """``cfg`` with the tuned parameters set from ``u`` (others unchanged): gains in
+    ``cfg.gains``, the controller's own parameters in ``cfg.controller_leaves``."""
     vals = values(u, params)
-    gains = {k: v.astype(cfg.x0.dtype) for k, v in vals.items() if k != "wn"}
+    gains = {k: v.astype(cfg.x0.dtype) for k, v in vals.items() if k in cfg.gains}
     cfg = dataclasses.replace(cfg, gains=cfg.gains.replace(**gains))
-    if "wn" in vals:
-        cfg = dataclasses.replace(cfg, wn=vals["wn"].astype(cfg.wn.dtype))
+    own = {k: v for k, v in vals.items() if k not in cfg.gains}
+    if own:
+        leaves = cfg.controller_leaves
+        leaves = dataclasses.replace(
+            leaves, **{k: v.astype(getattr(leaves, k).dtype) for k, v in own.items()}
+        )
+        cfg = dataclasses.replace(cfg, controller_leaves=leaves)
     return cfg
+
+
+def current(cfg, name: str):
+    """The value of the tunable parameter ``name`` in ``cfg``."""
+    return cfg.gains[name] if name in cfg.gains else getattr(cfg.controller_leaves, name)
 
 
 def initial_u(cfg, params) -> dict:
     """``u`` of the config's current values (the paper gains for the paper preset)."""
-    cur = {p.name: (cfg.wn if p.name == "wn" else getattr(cfg.gains, p.name)) for p in params}
-    return {p.name: jnp.asarray(to_u(cur[p.name], p), cfg.x0.dtype) for p in params}
+    return {p.name: jnp.asarray(to_u(current(cfg, p.name), p), cfg.x0.dtype) for p in params}

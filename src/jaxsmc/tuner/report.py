@@ -101,8 +101,9 @@ def gains_toml(run: Run, u: dict | None, note: str) -> str:
         cfg = R.apply(cfg, run.params, u)
     gains = {k: [_shortest(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
     out: dict[str, Any] = {"gains": gains}
-    if "wn" in [p.name for p in run.params]:
-        out["command_filter"] = {"wn": _shortest(np.asarray(cfg.wn))}
+    own = [p.name for p in run.params if p.name not in cfg.gains]  # the controller's own (wn)
+    if own:
+        out["controller"] = {k: _shortest(np.asarray(getattr(cfg.controller_leaves, k))) for k in own}
     raw = base_raw(run.tc)
     out["meta"] = {
         "surface": run.controller,
