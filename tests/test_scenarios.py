@@ -1,5 +1,6 @@
 """Scenario sampling: determinism, disjoint splits, documented bounds, bad specs."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -96,3 +97,31 @@ def test_bad_count_and_split():
         S.sample(S.split_key(0, "test"), families.load_spec("paper"), 0)
     with pytest.raises(ConfigError, match="unknown split 'dev'"):
         S.split_key(0, "dev")
+
+
+def test_start_offsets_land_on_the_rows_of_their_names():
+    """``Plant.offset_start`` adds eq. (1)-layout offsets to the rows of the same names of a
+    plant's ``x0_names`` layout, whatever their order; a layout without them is refused."""
+    import dataclasses
+
+    from jaxsmc.contracts import EQ1_LAYOUT
+    from jaxsmc.dynamics.plant import Quadrotor
+
+    x0 = jnp.zeros((12, 2))
+    off = jnp.arange(24.0).reshape(12, 2)
+    np.testing.assert_array_equal(np.asarray(Quadrotor().offset_start(x0, off)), np.asarray(off))
+
+    @dataclasses.dataclass(frozen=True)
+    class Reversed(Quadrotor):
+        name = "reversed"
+        x0_names = tuple(reversed(EQ1_LAYOUT))
+
+    np.testing.assert_array_equal(np.asarray(Reversed().offset_start(x0, off)), np.asarray(off)[::-1])
+
+    @dataclasses.dataclass(frozen=True)
+    class Planar(Quadrotor):
+        name = "planar"
+        x0_names = ("y", "vy", "z", "vz", "phi", "dphi")
+
+    with pytest.raises(TypeError, match=r"plant 'planar': offset_start needs x0_names rows \['x', 'vx'"):
+        Planar().offset_start(jnp.zeros((6, 2)), off)

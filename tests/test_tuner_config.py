@@ -10,17 +10,27 @@ from jaxsmc.tuner import config as TC
 
 
 def test_bad_tuning_config():
-    with pytest.raises(ConfigError, match="optim.lr: must be > 0"):
+    with pytest.raises(ConfigError, match=r"optim.lr: 0 is out of range; expected a number in \(0, inf\)"):
         TC.validate({"optim": {"lr": 0.0}})
     with pytest.raises(ConfigError, match="unknown key optim.'learning_rate'"):
         TC.validate({"optim": {"learning_rate": 0.1}})
+    with pytest.raises(ConfigError, match=r"unknown key cost.'w_chater' \(did you mean 'w_chatter'\?\)"):
+        TC.validate({"cost": {"w_chater": 0.1}})
+    with pytest.raises(ConfigError, match=r"unknown section \[optm\] \(did you mean 'optim'\?\)"):
+        TC.validate({"optm": {"steps": 1}})
+    with pytest.raises(ConfigError, match=r"robust.mode: expected one of none, cvar, minmax, got 'max'"):
+        TC.validate({"robust": {"mode": "max"}})
+    with pytest.raises(ConfigError, match=r"base.set: expected a list, got 'plant.m=1'"):
+        TC.validate({"base": {"set": "plant.m=1"}})
     with pytest.raises(ConfigError, match="optim.horizons: steps must start at 0"):
         TC.validate({"optim": {"horizons": [[3, 1.0]]}})
     with pytest.raises(ConfigError, match="cost.chatter_from: 2 s must be below every training horizon"):
         TC.validate({"cost": {"chatter_from": 2.0}, "optim": {"horizons": [[0, 2.0]]}})
     with pytest.raises(ConfigError, match="cost.dual_rate: needs cost.chatter_cap > 0"):
         TC.validate({"cost": {"dual_rate": 1.0}})
-    with pytest.raises(ConfigError, match="cost.chatter_cap: must be >= 0"):
+    with pytest.raises(
+        ConfigError, match=r"cost.chatter_cap: -1 is out of range; expected a number in \[0, inf\)"
+    ):
         TC.validate({"cost": {"chatter_cap": -1.0}})
     with pytest.raises(ConfigError, match="cost.term_cap: 0 .off. or at least 1"):
         TC.validate({"cost": {"term_cap": 0.5}})
@@ -53,7 +63,9 @@ def test_the_tuned_gains_come_from_the_base_controllers_table():
 def test_the_long_horizon_check_needs_two_windows_and_whole_starts():
     with pytest.raises(ConfigError, match=r"eval.long_T: 0 \(no long-horizon check\) or at least 20 s"):
         TC.validate({"eval": {"long_T": 15.0}})
-    with pytest.raises(ConfigError, match="eval.long_starts: expected an integer"):
+    with pytest.raises(
+        ConfigError, match=r"eval.long_starts: expected a whole number in \[1, inf\), got 1.5"
+    ):
         TC.validate({"eval": {"long_T": 60.0, "long_starts": 1.5}})
     assert TC.validate({"eval": {"long_T": 60.0}})["eval"]["long_starts"] == 8
 
@@ -93,7 +105,7 @@ def test_tune_set_routes_tuning_keys_to_the_tuning_config_and_the_rest_to_the_si
         ConfigError, match=r"unknown key optim.'stepz' \(did you mean 'steps'\?\); known keys: steps"
     ):
         tune_config(_tune_args("--set", "optim.stepz=7"))
-    with pytest.raises(ConfigError, match="optim.steps: expected an integer"):
+    with pytest.raises(ConfigError, match=r"optim.steps: expected a whole number in \[1, inf\), got 1.5"):
         tune_config(_tune_args("--set", "optim.steps=1.5"))
 
 

@@ -5,6 +5,7 @@ plug-ins' own fields."""
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 
 
@@ -14,8 +15,10 @@ class ConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Field:
-    """Schema of one field: ``kind`` is 'real', 'int', 'bool', 'str' or 'vec' (with ``length``); range bounds
-    ``lo``/``hi`` (``None`` = unbounded), open or closed; ``choices`` for strings."""
+    """Schema of one field: ``kind`` is 'real', 'int', 'bool', 'str' (one of ``choices``), 'text'
+    (any string), 'vec' (with ``length``), or 'list' / 'table' (a list or a table whose items a
+    rule of the config that has it checks); range bounds ``lo``/``hi`` (``None`` = unbounded),
+    open or closed."""
 
     kind: str
     lo: float | None = None
@@ -28,6 +31,8 @@ class Field:
     def describe(self) -> str:
         if self.kind == "str":
             return "one of " + ", ".join(self.choices)
+        if self.kind in ("text", "list", "table"):
+            return {"text": "a string", "list": "a list", "table": "a table"}[self.kind]
         if self.kind == "bool":
             return "true or false"
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -56,8 +61,21 @@ UNIT6 = Field("vec", 0.0, 1.0, True, True, length=6)
 """Six numbers in the open interval (0, 1): the exponents of the sliding-mode laws."""
 
 
+def did_you_mean(word: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``known`` to a misspelt ``word``, or ``""``."""
+    near = difflib.get_close_matches(word, list(known), n=1)
+    return f" (did you mean {near[0]!r}?)" if near else ""
+
+
+_CONTAINERS = {"text": str, "list": list, "table": dict}
+
+
 def check_value(name: str, spec: Field, value):
     """Type-, length- and range-check one value; returns it normalised (float, str or list)."""
+    if spec.kind in _CONTAINERS:
+        if not isinstance(value, _CONTAINERS[spec.kind]):
+            raise ConfigError(f"{name}: expected {spec.describe()}, got {value!r}")
+        return value
     if spec.kind == "str":
         if not isinstance(value, str) or value not in spec.choices:
             raise ConfigError(f"{name}: expected {spec.describe()}, got {value!r}")

@@ -17,6 +17,7 @@ controller        :class:`Controller`            sliding mode (eqs. 3-14), casca
 surface           :class:`Surface`               ITSMC, LSMC, TSMC (eqs. 5-10)
 switching law     :class:`SwitchingLaw`          adaptive super-twisting (eqs. 11-14)
 disturbance       :class:`Disturbance`           :mod:`jaxsmc.dynamics.disturbances`
+disturbance kind  :class:`DisturbanceKind`       ``[disturbance] kind = "sine"`` (the paper's)
 adjoint           :class:`Adjoint`               :mod:`jaxsmc.sim.adjoint`
 ================  =============================  ===============================================
 """
@@ -31,6 +32,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._schema import Field
+
+EQ1_LAYOUT = ("x", "vx", "y", "vy", "z", "vz", "phi", "dphi", "theta", "dtheta", "psi", "dpsi")
+"""Eq. (1)'s state layout, positions and Euler angles each followed by its rate: the layout of
+the scenario families' start offsets (:meth:`Plant.offset_start`)."""
 
 
 def required(f):
@@ -82,8 +87,8 @@ class Plant(Stage):
     :meth:`describe` between that layout and the state (default the identity); :meth:`project`
     after every integration step (identity); :meth:`vjp_rhs` (:meth:`rhs` itself); the
     ``[plant]`` section's schema ``fields`` / ``field_defaults`` and :meth:`build_params`; what the
-    scenario families change: :meth:`scaled` (mass, inertia, drag; no default: it raises) and
-    :meth:`rest_state`.
+    scenario families change: :meth:`scaled` (mass, inertia, drag; no default: it raises),
+    :meth:`offset_start` and :meth:`rest_state`.
     """
 
     REQUIRED = ("name", "state_names", "input_names", "tracked", "rhs", "observe")
@@ -142,6 +147,21 @@ class Plant(Stage):
             f"plant {self.name!r} does not define scaled(params, mass, inertia, drag), which the "
             "model and airframe scenario families need"
         )
+
+    def offset_start(self, x0: jax.Array, offset: jax.Array) -> jax.Array:
+        """The start ``x0`` (``x0_names`` layout, ``(n0, *batch)``) moved by ``offset``
+        ``(12, *batch)``, given in eq. (1)'s layout :data:`EQ1_LAYOUT` (the ``initial`` scenario
+        family and the attacks' start offsets). The default adds each offset to the ``x0`` row of
+        its name and needs all twelve names among ``x0_names``."""
+        names = tuple(self.x0_names)
+        missing = [n for n in EQ1_LAYOUT if n not in names]
+        if missing:
+            raise TypeError(f"plant {self.name!r}: offset_start needs x0_names rows {missing}; define it")
+        if names == EQ1_LAYOUT:
+            return x0 + offset
+        rows = dict(zip(EQ1_LAYOUT, jnp.unstack(offset)))
+        zero = jnp.zeros_like(offset[0])
+        return x0 + jnp.stack([rows.get(n, zero) for n in names])
 
     def rest_state(self, position: jax.Array, yaw: jax.Array) -> jax.Array:
         """A start at rest and level at ``position (3, *batch)`` (m) with ``yaw (*batch)`` (rad),

@@ -213,7 +213,7 @@ def apply(cfg: Config, sc: Scenarios) -> Config:
     if sc.initial is not None:
         off = cast(sc.initial["offset"])
         one = jnp.ones_like(cast(scale.length))
-        x0 = x0 + off * jnp.stack([cast(scale.length), one] * 3 + [one, one] * 3)
+        x0 = cfg.model.offset_start(x0, off * jnp.stack([cast(scale.length), one] * 3 + [one, one] * 3))
     plant, nominal = base.plant, None
     if sc.model is not None:
         plant = cfg.model.scaled(plant, *(cast(sc.model[k]) for k in ("mass", "inertia", "drag")))

@@ -16,10 +16,10 @@ import numpy as np
 from .. import registry
 from .._schema import any_real, nonneg, pos
 from .._xla import quadrotor_vjp
-from ..contracts import Plant
+from ..contracts import EQ1_LAYOUT, Plant
 from . import quadrotor, rigid
 
-EULER_NAMES = ("x", "vx", "y", "vy", "z", "vz", "phi", "dphi", "theta", "dtheta", "psi", "dpsi")
+EULER_NAMES = EQ1_LAYOUT
 """Eq. (1)'s state layout: positions and Euler angles, each followed by its rate."""
 
 

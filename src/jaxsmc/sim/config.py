@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import registry
-from .._schema import ConfigError, Field, check_value
+from .._schema import ConfigError, Field, check_value, did_you_mean
 from .._schema import any_real as _any
 from .._schema import nonneg as _nonneg
 from .._schema import pos as _pos
@@ -198,7 +198,10 @@ def validate(raw: dict) -> dict:
             if f"{section}.{key}" in MOVED and section not in SECTIONS:
                 raise ConfigError(f"{section}.{key}: moved to {MOVED[f'{section}.{key}']}")
         if section not in SECTIONS:
-            raise ConfigError(f"unknown section {section!r}; known sections: {', '.join(SECTIONS)}")
+            raise ConfigError(
+                f"unknown section {section!r}{did_you_mean(section, SECTIONS)}; "
+                f"known sections: {', '.join(SECTIONS)}"
+            )
     raw = {**{k: v for k, v in OPTIONAL.items() if k not in raw}, **raw}
     out: dict[str, dict] = {}
     for section in SECTIONS:
@@ -215,7 +218,10 @@ def validate(raw: dict) -> dict:
                 moved = MOVED.get(f"{section}.{key}")
                 if moved is not None:
                     raise ConfigError(f"{section}.{key}: moved to {moved}")
-                raise ConfigError(f"unknown key {section}.{key!r}; known keys: {', '.join(fields)}")
+                raise ConfigError(
+                    f"unknown key {section}.{key!r}{did_you_mean(key, fields)}; "
+                    f"known keys: {', '.join(fields)}"
+                )
         given = {**_defaults(view, section), **given}
         out[section] = {}
         for key, spec in fields.items():
@@ -387,7 +393,8 @@ def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | di
             continue
         if field not in fields_of(raw, section):
             raise ConfigError(
-                f"unknown key {key!r}; known keys of {section}: {', '.join(fields_of(raw, section))}"
+                f"unknown key {key!r}{did_you_mean(field, fields_of(raw, section))}; "
+                f"known keys of {section}: {', '.join(fields_of(raw, section))}"
             )
         raw.setdefault(section, {})[field] = value
     return raw

@@ -1,5 +1,6 @@
-"""The tuning config: its schema with every default (:data:`SCHEMA`), :func:`validate` (fills the
-defaults, checks every field and names the one that is wrong), the packaged default
+"""The tuning config: its schema (:data:`SCHEMA`, :class:`~jaxsmc._schema.Field` s as the
+simulator config's) and defaults (:data:`DEFAULTS`), :func:`validate` (fills the defaults, checks
+every field and the rules between them and names the one that is wrong), the packaged default
 (:func:`default_config`), the simulator config a tuning config starts from (:func:`base_raw`) and
 its tuned parameters (:func:`tuned_params`).
 
@@ -28,19 +29,100 @@ cannot go on raises :class:`TuningError`.
 from __future__ import annotations
 
 import copy
-import difflib
-import math
 import tomllib
 from importlib import resources
 from typing import Any
 
+from .._schema import Field, check_value, did_you_mean
 from ..batch import families
 from ..batch.long_horizon import WINDOW as LONG_WINDOW
 from ..control import surrogates
 from ..sim.config import ConfigError, load, tunable_specs
 from . import reparam as R
 
-SCHEMA: dict[str, dict[str, Any]] = {
+
+def _real(lo=None, hi=None, lo_open=False) -> Field:
+    return Field("real", lo, hi, lo_open)
+
+
+def _int(lo) -> Field:
+    return Field("int", lo)
+
+
+def _one_of(*choices) -> Field:
+    return Field("str", choices=choices)
+
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "base": {"preset": Field("text"), "surface": Field("text"), "set": Field("list"), "gains": Field("text")},
+    "tune": {"params": Field("list"), "bounds": Field("table")},
+    "scenarios": {
+        "family": Field("text"),
+        "seed": _int(0),
+        "batch": _int(1),
+        "reuse": _int(1),
+        "val": _int(1),
+        "test": _int(1),
+    },
+    "cost": {
+        "tracking": _one_of("ise", "itae"),
+        "w_position": _real(0.0),
+        "w_attitude": _real(0.0),
+        "w_chatter": _real(0.0),
+        "w_effort": _real(0.0),
+        "w_adapt": _real(0.0),
+        "w_safety": _real(0.0),
+        "e_safe": _real(0.0, lo_open=True),
+        "a_safe": _real(0.0, 1.5, lo_open=True),
+        "chatter_from": _real(0.0),
+        "chatter_cap": _real(0.0),
+        "dual_rate": _real(0.0),
+        "term_cap": _real(0.0),
+    },
+    "optim": {
+        "steps": _int(1),
+        "lr": _real(0.0, lo_open=True),
+        "warmup": _int(0),
+        "clip": _real(0.0, lo_open=True),
+        "horizons": Field("list"),
+        "val_every": _int(1),
+        "checkpoint_every": _int(1),
+        "max_skip_share": _real(0.0, 1.0),
+        "rollback": _real(0.0),
+        "gradient": _one_of("reverse", "forward"),
+        "surrogate": _one_of(*surrogates.MODES),
+    },
+    "eval": {"T": _real(0.0, lo_open=True), "long_T": _real(0.0), "long_starts": _int(1)},
+    "baseline": {
+        "method": _one_of("cmaes", "tpe", "none"),
+        "sigma0": _real(0.0, lo_open=True),
+        "popsize": _int(0),
+        "batch": _int(0),
+    },
+    "robust": {
+        "mode": _one_of("none", "cvar", "minmax"),
+        "alpha": _real(0.0, 1.0),
+        "every": _int(1),
+        "pool": _int(1),
+        "attack_steps": _int(1),
+        "weight": _real(0.0, 1.0),
+        "set": Field("text"),
+        "attack_cost": Field("text"),
+        "select": _one_of("val", "attack"),
+        "slack": _real(0.0),
+        "val_starts": _int(1),
+        "val_iters": _int(1),
+        "method": _one_of("gradient", "cmaes"),
+        "sigma0": _real(0.0, lo_open=True),
+        "popsize": _int(0),
+        "attack_starts": _int(1),
+        "penalty": _real(0.0),
+    },
+}
+"""Every field of a tuning config (the one :class:`~jaxsmc._schema.Field` schema of the simulator
+config too); a ``list`` or ``table`` field's items are checked by :func:`validate`'s rules."""
+
+DEFAULTS: dict[str, dict[str, Any]] = {
     "base": {"preset": "paper", "surface": "itsmc", "set": [], "gains": ""},
     "tune": {"params": ["lam1", "lam2", "gam1", "gam2", "eps", "tau"], "bounds": {}},
     "scenarios": {"family": "mixed", "seed": 0, "batch": 32, "reuse": 2, "val": 64, "test": 256},
@@ -94,6 +176,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "penalty": 20.0,
     },
 }
+"""The value of every field a tuning config leaves out."""
 
 
 class TuningError(RuntimeError):
@@ -126,9 +209,7 @@ def apply_tuning_overrides(raw: dict, overrides: list[str]) -> dict:
         if sec not in SCHEMA:
             raise ConfigError(f"--set {item!r}: unknown tuning section {sec!r}; known: {', '.join(SCHEMA)}")
         if field not in SCHEMA[sec]:
-            near = difflib.get_close_matches(field, SCHEMA[sec], n=1)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
-            raise ConfigError(f"unknown key {sec}.{field!r}{hint}; known keys: {', '.join(SCHEMA[sec])}")
+            raise _unknown(sec, field)
         raw.setdefault(sec, {})[field] = parse_value(value.strip())
     return raw
 
@@ -138,7 +219,7 @@ def quick(raw: dict) -> dict:
     raw = copy.deepcopy(raw)
     for sec, fields in QUICK.items():
         raw.setdefault(sec, {}).update(fields)
-    hz = raw["optim"].get("horizons", SCHEMA["optim"]["horizons"])
+    hz = raw["optim"].get("horizons", DEFAULTS["optim"]["horizons"])
     raw["optim"]["horizons"] = [[0, float(hz[0][1])]] if hz else hz
     return raw
 
@@ -150,42 +231,32 @@ def default_config() -> dict:
     )
 
 
-def _num(name, v, lo=None, hi=None, integer=False, lo_open=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-        raise ConfigError(f"{name}: expected {'an integer' if integer else 'a number'}, got {v!r}")
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}: must be finite, got {v}")
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise ConfigError(f"{name}: must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise ConfigError(f"{name}: must be <= {hi:g}, got {v:g}")
-    return v
+def _unknown(sec: str, key: str) -> ConfigError:
+    return ConfigError(
+        f"unknown key {sec}.{key!r}{did_you_mean(key, SCHEMA[sec])}; known keys: {', '.join(SCHEMA[sec])}"
+    )
 
 
 def validate(raw: dict) -> dict:
-    """Fill defaults and check a tuning config; errors name the field."""
-    out = copy.deepcopy(SCHEMA)
+    """Fill defaults and check a tuning config against :data:`SCHEMA` and the rules between
+    fields; errors name the dotted field (and the nearest known key of a misspelt one)."""
+    out = copy.deepcopy(DEFAULTS)
     for sec, table in raw.items():
         if sec not in SCHEMA:
-            raise ConfigError(f"unknown section [{sec}]; known: {', '.join(SCHEMA)}")
+            raise ConfigError(
+                f"unknown section [{sec}]{did_you_mean(sec, SCHEMA)}; known: {', '.join(SCHEMA)}"
+            )
         for k, v in table.items():
             if k not in SCHEMA[sec]:
-                raise ConfigError(f"unknown key {sec}.{k!r}; known keys: {', '.join(SCHEMA[sec])}")
+                raise _unknown(sec, k)
             out[sec][k] = v
+    for sec, fields in SCHEMA.items():
+        for k, field in fields.items():
+            out[sec][k] = check_value(f"{sec}.{k}", field, out[sec][k])
     sc, c, o = out["scenarios"], out["cost"], out["optim"]
     tuned_params(out)  # the base config must load, and name the tuned gains of its controller
-    if c["tracking"] not in ("ise", "itae"):
-        raise ConfigError(f"cost.tracking: expected 'ise' or 'itae', got {c['tracking']!r}")
-    for k in ("w_position", "w_attitude", "w_chatter", "w_effort", "w_adapt", "w_safety"):
-        _num(f"cost.{k}", c[k], 0.0)
     if c["w_position"] + c["w_attitude"] <= 0:
         raise ConfigError("cost: w_position + w_attitude must be positive")
-    _num("cost.e_safe", c["e_safe"], 0.0, lo_open=True)
-    _num("cost.a_safe", c["a_safe"], 0.0, 1.5, lo_open=True)
-    _num("cost.chatter_from", c["chatter_from"], 0.0)
-    _num("cost.chatter_cap", c["chatter_cap"], 0.0)
-    _num("cost.dual_rate", c["dual_rate"], 0.0)
-    _num("cost.term_cap", c["term_cap"], 0.0)
     if 0 < c["term_cap"] < 1:
         raise ConfigError(f"cost.term_cap: 0 (off) or at least 1 (the paper's level), got {c['term_cap']:g}")
     if c["dual_rate"] > 0 and not (c["chatter_cap"] > 0 and c["w_chatter"] > 0):
@@ -193,92 +264,48 @@ def validate(raw: dict) -> dict:
             "cost.dual_rate: needs cost.chatter_cap > 0 (the constraint) and "
             "cost.w_chatter > 0 (the multiplier's starting value)"
         )
-    for k in ("batch", "reuse", "val", "test"):
-        _num(f"scenarios.{k}", sc[k], 1, integer=True)
-    _num("scenarios.seed", sc["seed"], 0, integer=True)
-    _num("optim.steps", o["steps"], 1, integer=True)
-    _num("optim.lr", o["lr"], 0.0, lo_open=True)
-    _num("optim.warmup", o["warmup"], 0, integer=True)
-    _num("optim.clip", o["clip"], 0.0, lo_open=True)
-    _num("optim.val_every", o["val_every"], 1, integer=True)
-    _num("optim.checkpoint_every", o["checkpoint_every"], 1, integer=True)
-    _num("optim.max_skip_share", o["max_skip_share"], 0.0, 1.0)
-    _num("optim.rollback", o["rollback"], 0.0)
     if 0 < o["rollback"] <= 1:
         raise ConfigError(f"optim.rollback: 0 (off) or a factor above 1, got {o['rollback']:g}")
-    if o["gradient"] not in ("reverse", "forward"):
-        raise ConfigError(f"optim.gradient: expected 'reverse' or 'forward', got {o['gradient']!r}")
-    if o["surrogate"] not in surrogates.MODES:
-        raise ConfigError(
-            f"optim.surrogate: expected one of {', '.join(surrogates.MODES)}, got {o['surrogate']!r}"
-        )
     hz = o["horizons"]
     if not (isinstance(hz, list) and hz and all(isinstance(h, list) and len(h) == 2 for h in hz)):
         raise ConfigError(f"optim.horizons: expected [[from_step, seconds], ...], got {hz!r}")
     if hz[0][0] != 0 or any(b[0] <= a[0] for a, b in zip(hz, hz[1:])):
         raise ConfigError("optim.horizons: steps must start at 0 and increase")
     for i, (_, T) in enumerate(hz):
-        _num(f"optim.horizons[{i}]", T, 0.0, lo_open=True)
+        check_value(f"optim.horizons[{i}]", SCHEMA["eval"]["T"], T)
         if c["chatter_from"] >= T:
             raise ConfigError(
                 f"cost.chatter_from: {c['chatter_from']:g} s must be below every "
                 f"training horizon (optim.horizons[{i}] is {T:g} s)"
             )
-    _num("eval.T", out["eval"]["T"], 0.0, lo_open=True)
-    long_T = _num("eval.long_T", out["eval"]["long_T"], 0.0)
+    long_T = out["eval"]["long_T"]
     if 0 < long_T < 2 * LONG_WINDOW:
         raise ConfigError(
             f"eval.long_T: 0 (no long-horizon check) or at least {2 * LONG_WINDOW:g} s (two "
             f"{LONG_WINDOW:g} s windows), got {long_T:g}"
         )
-    _num("eval.long_starts", out["eval"]["long_starts"], 1, integer=True)
     b = out["baseline"]
-    if b["method"] not in ("cmaes", "tpe", "none"):
-        raise ConfigError(f"baseline.method: expected 'cmaes', 'tpe' or 'none', got {b['method']!r}")
-    _num("baseline.sigma0", b["sigma0"], 0.0, lo_open=True)
-    _num("baseline.popsize", b["popsize"], 0, integer=True)
     if b["popsize"] == 1:
         raise ConfigError("baseline.popsize: 0 (CMA's default) or at least 2, got 1")
-    _num("baseline.batch", b["batch"], 0, integer=True)
     r = out["robust"]
-    if r["mode"] not in ("none", "cvar", "minmax"):
-        raise ConfigError(f"robust.mode: expected 'none', 'cvar' or 'minmax', got {r['mode']!r}")
-    _num("robust.alpha", r["alpha"], 0.0, 1.0)
     if r["alpha"] >= 1.0:
         raise ConfigError(
             f"robust.alpha: must be below 1 (the share of scenarios below the tail), got {r['alpha']:g}"
         )
-    _num("robust.every", r["every"], 1, integer=True)
-    _num("robust.pool", r["pool"], 1, integer=True)
-    _num("robust.attack_steps", r["attack_steps"], 1, integer=True)
-    _num("robust.weight", r["weight"], 0.0, 1.0)
-    if not isinstance(r["set"], str):
-        raise ConfigError(f'robust.set: expected a file name or "", got {r["set"]!r}')
     from ..robust.costs import COSTS
 
     if r["attack_cost"] not in ("tuning", *COSTS):
         raise ConfigError(
             f"robust.attack_cost: expected 'tuning' or one of {', '.join(COSTS)}, got {r['attack_cost']!r}"
         )
-    if r["select"] not in ("val", "attack"):
-        raise ConfigError(f"robust.select: expected 'val' or 'attack', got {r['select']!r}")
-    _num("robust.slack", r["slack"], 0.0)
     if 0 < r["slack"] < 1:
         raise ConfigError(f"robust.slack: 0 (off) or a factor of at least 1, got {r['slack']:g}")
-    _num("robust.val_starts", r["val_starts"], 1, integer=True)
-    _num("robust.val_iters", r["val_iters"], 1, integer=True)
-    if r["method"] not in ("gradient", "cmaes"):
-        raise ConfigError(f"robust.method: expected 'gradient' or 'cmaes', got {r['method']!r}")
     if r["method"] == "cmaes" and r["mode"] != "minmax":
         raise ConfigError(
             f"robust.method = 'cmaes' searches the min-max: robust.mode must be 'minmax', got {r['mode']!r}"
         )
-    _num("robust.sigma0", r["sigma0"], 0.0, lo_open=True)
-    _num("robust.popsize", r["popsize"], 0, integer=True)
     if r["popsize"] == 1:
         raise ConfigError("robust.popsize: 0 (CMA's default) or at least 2, got 1")
-    _num("robust.attack_starts", r["attack_starts"], 1, integer=True)
-    _num("robust.penalty", r["penalty"], 0.0)
     if r["method"] == "cmaes" and r["pool"] > r["attack_starts"] * r["attack_steps"]:
         raise ConfigError(
             f"robust.pool: the CMA-ES search fills its pool from one attack of robust.attack_starts x "

@@ -9,7 +9,7 @@ a run's context and training gradient), :mod:`~jaxsmc.tuner.loop` (the optimiser
 
 from . import reparam as R  # noqa: F401  (``tuning.R``, as the single module offered it)
 from .baselines import cmaes_baseline, run_baseline, tpe_baseline
-from .config import SCHEMA, TuningError, base_raw, default_config, validate
+from .config import DEFAULTS, SCHEMA, TuningError, base_raw, default_config, validate
 from .cost import better, chatter_estimate, dual_step, make_cost, normalizers, soft_cap
 from .loop import (
     HISTORY,
@@ -31,6 +31,7 @@ from .robust_es import cmaes_minmax
 from .run import Run
 
 __all__ = [
+    "DEFAULTS",
     "HISTORY",
     "SCHEMA",
     "Gradient",
