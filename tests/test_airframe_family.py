@@ -60,8 +60,11 @@ def test_the_batch_flies_and_a_slower_motor_is_what_the_rollout_sees():
     "over, needle",
     [
         ({"t_max": [-0.5, 0.0]}, r"airframe.t_max: the weakest draw .* cannot hover"),
-        ({"tau_up": [0.0, 2.0]}, r"airframe.tau_up: range \[0.0, 2.0\] outside the allowed \[0.05, 20\]"),
-        ({"tau_down": [-1.0, 2.0]}, r"airframe.tau_down: range"),
+        (
+            {"tau_up": [0.0, 2.0]},
+            r"airframe.tau_up\[0\]: 0 is out of range; expected 2 numbers in \[0.05, 20\]",
+        ),
+        ({"tau_down": [-1.0, 2.0]}, r"airframe.tau_down\[0\]: -1 is out of range"),
         ({"kf": [0.1, -0.1]}, r"airframe.kf: min 0.1 > max -0.1"),
     ],
 )

@@ -70,9 +70,15 @@ def test_an_airframe_attack_exports_scenarios_that_replay_to_their_cost(tmp_path
 @pytest.mark.parametrize(
     "af, needle",
     [
-        ({"tau_up": [0.0, 2.0]}, r"airframe.tau_up: range \[0.0, 2.0\] outside the allowed \[0.05, 20\]"),
-        ({"km": [1.0, -1.0]}, "airframe.km: min 1 > max -1"),
-        ({"delay": [0.0, 0.5]}, r"airframe.delay: range \[0.0, 0.5\] outside the allowed"),
+        (
+            {"tau_up": [0.0, 2.0]},
+            r"airframe.tau_up\[0\]: 0 is out of range; expected 2 numbers in \[0.05, 20\]",
+        ),
+        ({"km": [1.0, 0.5]}, "airframe.km: min 1 > max 0.5"),
+        (
+            {"delay": [0.0, 0.5]},
+            r"airframe.delay\[1\]: 0.5 is out of range; expected 2 numbers in \[0, 0.1\]",
+        ),
         ({"spin": [0.0, 1.0]}, "unknown key airframe.'spin'"),
     ],
 )

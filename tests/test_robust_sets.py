@@ -97,11 +97,23 @@ def test_set_toml_round_trip_and_flags():
     "raw, needle",
     [
         ({"disturbance": {"omega": [3.0, 1.0]}}, "disturbance.omega: min 3 > max 1"),
-        ({"disturbance": {"D": -1.0}}, "disturbance.D[0]: must be >= 0"),
-        ({"disturbance": {"D_rate": 0.0}}, "disturbance.D_rate[0]: must be > 0"),
+        (
+            {"disturbance": {"D": -1.0}},
+            "disturbance.D[0]: -1 is out of range; expected 6 numbers in [0, inf)",
+        ),
+        (
+            {"disturbance": {"D_rate": 0.0}},
+            "disturbance.D_rate[0]: 0 is out of range; expected 6 numbers in (0, inf)",
+        ),
+        ({"disturbance": {"K": 2.5}}, "disturbance.K: expected a whole number in [0, 16], got 2.5"),
         ({"model": {"mass": [0.2, -0.2]}}, "model.mass: min 0.2 > max -0.2"),
-        ({"initial": {"angle": [-2.0, 0.0]}}, "initial.angle: range"),
-        ({"noise": {"rate": -0.1}}, "noise.rate"),
+        (
+            {"initial": {"angle": [-2.0, 0.0]}},
+            "initial.angle[0]: -2 is out of range; expected 2 numbers in [-1.5, 1.5]",
+        ),
+        ({"initial": {"rest": 1}}, "initial.rest: expected true or false, got 1"),
+        ({"noise": {"rate": -0.1}}, "noise.rate: -0.1 is out of range; expected a number in [0, inf)"),
+        ({"noise": {"rat": 0.1}}, "unknown key noise.'rat' (did you mean 'rate'?)"),
         ({"disturbance": {"K": 0, "J": 0}}, "K and J are both 0"),
         ({"disturbance": {"Q": 1}}, "unknown key disturbance.'Q'"),
         ({"wind": {}}, "unknown section [wind]"),

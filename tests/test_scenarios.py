@@ -82,8 +82,15 @@ def test_sines_respect_assumption_2_bounds():
         ({"wind": {}}, "unknown scenario family 'wind'"),
         ({"paper": {"amp": [0, 1]}}, "unknown key paper.'amp'"),
         ({"paper": {"amplitude": [2, 1]}}, "paper.amplitude: min 2 > max 1"),
-        ({"sines": {"K": 0}}, "sines.K: expected an integer"),
-        ({"gusts": {"sigma": [0, float("nan")]}}, "gusts.sigma: must be finite"),
+        ({"sines": {"K": 0}}, "sines.K: 0 is out of range; expected a whole number in [1, 16]"),
+        ({"sines": {"K": 2.5}}, "sines.K: expected a whole number in [1, 16], got 2.5"),
+        ({"gusts": {"sigma": [0, float("nan")]}}, "gusts.sigma[1]: must be finite"),
+        (
+            {"model": {"mass": [-0.95, 0.1]}},
+            "model.mass[0]: -0.95 is out of range; expected 2 numbers in [-0.9, 10]",
+        ),
+        ({"model": {"mass": [0.1]}}, "model.mass: expected 2 values, got 1 values"),
+        ({"modle": {}}, "unknown scenario family 'modle' (did you mean 'model'"),
         ({}, "expected at least one family"),
     ],
 )

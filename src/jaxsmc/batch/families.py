@@ -44,106 +44,107 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
+from typing import Any, NamedTuple
 
-import numpy as np
+from .._schema import ConfigError, Field, check_value, did_you_mean
 
-from .._schema import ConfigError
 
-# Defaults and the allowed range of each key: (default, lo, hi). A range key's default is [min, max].
-FAMILIES: dict[str, dict[str, tuple]] = {
-    "paper": {"amplitude": ([0.5, 2.0], 0.0, 1e3), "omega": (1.0, 0.0, 1e3)},
+class Key(NamedTuple):
+    """A key of a family: its default and its schema (a range ``[min, max]`` is two numbers)."""
+
+    default: Any
+    field: Field
+
+
+def _range(default: list, lo: float, hi: float) -> Key:
+    return Key(default, Field("vec", lo, hi, length=2))
+
+
+def _real(default: float, lo: float, hi: float) -> Key:
+    return Key(default, Field("real", lo, hi))
+
+
+def _count(default: int, lo: int, hi: int) -> Key:
+    return Key(default, Field("int", lo, hi))
+
+
+FAMILIES: dict[str, dict[str, Key]] = {
+    "paper": {"amplitude": _range([0.5, 2.0], 0.0, 1e3), "omega": _real(1.0, 0.0, 1e3)},
     "sines": {
-        "K": (3, 1, 16),
-        "D": ([0.2, 1.5], 0.0, 1e3),
-        "xi": ([0.5, 3.0], 0.0, 1e4),
-        "freq": ([0.2, 6.0], 0.0, 1e3),
+        "K": _count(3, 1, 16),
+        "D": _range([0.2, 1.5], 0.0, 1e3),
+        "xi": _range([0.5, 3.0], 0.0, 1e4),
+        "freq": _range([0.2, 6.0], 0.0, 1e3),
     },
     "gusts": {
-        "sigma": ([0.0, 1.0], 0.0, 1e2),
-        "length_scale": ([30.0, 200.0], 1e-3, 1e5),
-        "airspeed": (10.0, 1e-3, 1e3),
+        "sigma": _range([0.0, 1.0], 0.0, 1e2),
+        "length_scale": _range([30.0, 200.0], 1e-3, 1e5),
+        "airspeed": _real(10.0, 1e-3, 1e3),
     },
-    "steps": {"J": (2, 1, 16), "size": ([-1.0, 1.0], -1e3, 1e3), "time": ([1.0, 15.0], 0.0, 1e6)},
+    "steps": {
+        "J": _count(2, 1, 16),
+        "size": _range([-1.0, 1.0], -1e3, 1e3),
+        "time": _range([1.0, 15.0], 0.0, 1e6),
+    },
     "model": {
-        "mass": ([-0.2, 0.2], -0.9, 10.0),
-        "inertia": ([-0.2, 0.2], -0.9, 10.0),
-        "drag": ([-0.5, 0.5], -1.0, 10.0),
+        "mass": _range([-0.2, 0.2], -0.9, 10.0),
+        "inertia": _range([-0.2, 0.2], -0.9, 10.0),
+        "drag": _range([-0.5, 0.5], -1.0, 10.0),
     },
     "initial": {
-        "position": ([-0.5, 0.5], -1e3, 1e3),
-        "velocity": ([-0.2, 0.2], -1e3, 1e3),
-        "angle": ([-0.2, 0.2], -1.5, 1.5),
-        "rate": ([-0.2, 0.2], -1e2, 1e2),
+        "position": _range([-0.5, 0.5], -1e3, 1e3),
+        "velocity": _range([-0.2, 0.2], -1e3, 1e3),
+        "angle": _range([-0.2, 0.2], -1.5, 1.5),
+        "rate": _range([-0.2, 0.2], -1e2, 1e2),
     },
     "noise": {
-        "position": (0.005, 0.0, 1e2),
-        "velocity": (0.01, 0.0, 1e2),
-        "angle": (0.002, 0.0, 10.0),
-        "rate": (0.01, 0.0, 1e2),
+        "position": _real(0.005, 0.0, 1e2),
+        "velocity": _real(0.01, 0.0, 1e2),
+        "angle": _real(0.002, 0.0, 10.0),
+        "rate": _real(0.01, 0.0, 1e2),
     },
-    "rest": {"offset": ([-1.0, 1.0], -1e3, 1e3)},
+    "rest": {"offset": _range([-1.0, 1.0], -1e3, 1e3)},
     "airframe": {
-        "tau_up": ([0.5, 2.0], 0.05, 20.0),
-        "tau_down": ([0.5, 2.0], 0.05, 20.0),
-        "kf": ([-0.1, 0.1], -0.9, 10.0),
-        "km": ([-0.5, 0.5], -0.99, 10.0),
-        "mass": ([-0.1, 0.1], -0.9, 10.0),
-        "inertia": ([-0.2, 0.2], -0.9, 10.0),
-        "arm": ([-0.05, 0.05], -0.5, 1.0),
-        "t_max": ([-0.25, 0.0], -0.9, 1.0),
-        "t_min": ([0.0, 0.03], 0.0, 0.5),
-        "drag": ([-0.5, 0.5], -1.0, 10.0),
-        "delay": ([0.0, 0.0], 0.0, 0.1),
+        "tau_up": _range([0.5, 2.0], 0.05, 20.0),
+        "tau_down": _range([0.5, 2.0], 0.05, 20.0),
+        "kf": _range([-0.1, 0.1], -0.9, 10.0),
+        "km": _range([-0.5, 0.5], -0.99, 10.0),
+        "mass": _range([-0.1, 0.1], -0.9, 10.0),
+        "inertia": _range([-0.2, 0.2], -0.9, 10.0),
+        "arm": _range([-0.05, 0.05], -0.5, 1.0),
+        "t_max": _range([-0.25, 0.0], -0.9, 1.0),
+        "t_min": _range([0.0, 0.03], 0.0, 0.5),
+        "drag": _range([-0.5, 0.5], -1.0, 10.0),
+        "delay": _range([0.0, 0.0], 0.0, 0.1),
     },
 }
-FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
 FAMILY_IDS = {name: i + 1 for i, name in enumerate(FAMILIES)}
 
 
 def validate_spec(spec: dict) -> dict:
-    """Fill defaults and check a spec: known families and keys, numbers in range, ``min <= max``."""
+    """Fill defaults and check a spec against :data:`FAMILIES`' schema: known families and keys,
+    numbers in range, ``min <= max`` (a single number for a range fixes its value)."""
     if not isinstance(spec, dict) or not spec:
         raise ConfigError(f"scenario spec: expected at least one family table ({', '.join(FAMILIES)})")
     out: dict[str, dict] = {}
     for fam, table in spec.items():
         if fam not in FAMILIES:
-            raise ConfigError(f"unknown scenario family {fam!r}; known: {', '.join(FAMILIES)}")
+            raise ConfigError(
+                f"unknown scenario family {fam!r}{did_you_mean(fam, FAMILIES)}; known: {', '.join(FAMILIES)}"
+            )
         if not isinstance(table, dict):
             raise ConfigError(f"{fam}: expected a table")
         fields = FAMILIES[fam]
         for key in table:
             if key not in fields:
-                raise ConfigError(f"unknown key {fam}.{key!r}; known keys: {', '.join(fields)}")
+                raise ConfigError(
+                    f"unknown key {fam}.{key!r}{did_you_mean(key, fields)}; known keys: {', '.join(fields)}"
+                )
         out[fam] = {}
-        for key, (default, lo, hi) in fields.items():
-            v = table.get(key, default)
-            name = f"{fam}.{key}"
-            if isinstance(default, list):
-                if (
-                    not isinstance(v, list)
-                    or len(v) != 2
-                    or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)
-                ):
-                    raise ConfigError(f"{name}: expected a range [min, max], got {v!r}")
-                v = [float(a) for a in v]
-                if not all(np.isfinite(v)):
-                    raise ConfigError(f"{name}: must be finite, got {v}")
-                if v[0] > v[1]:
-                    raise ConfigError(f"{name}: min {v[0]:g} > max {v[1]:g}")
-                if v[0] < lo or v[1] > hi:
-                    raise ConfigError(f"{name}: range {v} outside the allowed [{lo:g}, {hi:g}]")
-            elif isinstance(default, int):
-                if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                    raise ConfigError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
-            else:
-                if (
-                    isinstance(v, bool)
-                    or not isinstance(v, (int, float))
-                    or not np.isfinite(v)
-                    or not lo <= v <= hi
-                ):
-                    raise ConfigError(f"{name}: expected a number in [{lo:g}, {hi:g}], got {v!r}")
-                v = float(v)
+        for key, k in fields.items():
+            v = check_value(f"{fam}.{key}", k.field, table.get(key, k.default))
+            if k.field.kind == "vec" and v[0] > v[1]:
+                raise ConfigError(f"{fam}.{key}: min {v[0]:g} > max {v[1]:g}")
             out[fam][key] = v
     return out
 

@@ -6,57 +6,47 @@ command-line bounds on top of a set (:func:`with_flags`)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 
-from .._schema import ConfigError
+from .._schema import ConfigError, Field, check_value, did_you_mean
 from ..batch import families
 from ..sim.config import read_toml
 from .sets import OFFSET_GROUPS, DisturbanceSet
 
-_SECTIONS = {
-    "disturbance": ("K", "J", "D", "D_rate", "omega", "step_time", "rise"),
-    "model": ("mass", "inertia", "drag"),
-    "initial": (*OFFSET_GROUPS, "rest"),
-    "noise": OFFSET_GROUPS,
-    "airframe": tuple(families.FAMILIES["airframe"]),
+
+def _range(lo: float, hi: float) -> Field:
+    return Field("vec", lo, hi, length=2)
+
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "disturbance": {
+        "K": Field("int", 0, 16),
+        "J": Field("int", 0, 16),
+        "D": Field("vec", 0.0, length=6),
+        "D_rate": Field("vec", 0.0, None, True, length=6),
+        "omega": _range(0.0, 1e4),
+        "step_time": _range(0.0, 1e6),
+        "rise": Field("real", 0.0),
+    },
+    "model": {"mass": _range(-0.9, 10.0), "inertia": _range(-0.9, 10.0), "drag": _range(-1.0, 10.0)},
+    "initial": {
+        **{k: _range(-1.5, 1.5) if k == "angle" else _range(-1e3, 1e3) for k in OFFSET_GROUPS},
+        "rest": Field("bool"),
+    },
+    "noise": {k: Field("real", 0.0) for k in OFFSET_GROUPS},
+    "airframe": {k: key.field for k, key in families.FAMILIES["airframe"].items()},
 }
+"""The fields of a set's tables (a range is ``[min, max]``, a per-channel bound one number or six
+for x, y, z, φ, θ, ψ; ``disturbance.rise`` 0 means D/D_rate); ``[airframe]`` is the scenario
+family's (:data:`jaxsmc.batch.families.FAMILIES`), checked by it."""
 
 
-def _range(name, v, lo=-math.inf, hi=math.inf):
-    if (
-        not isinstance(v, (list, tuple))
-        or len(v) != 2
-        or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v)
-    ):
-        raise ConfigError(f"{name}: expected a range [min, max], got {v!r}")
-    a, b = float(v[0]), float(v[1])
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise ConfigError(f"{name}: must be finite, got {[a, b]}")
-    if a > b:
-        raise ConfigError(f"{name}: min {a:g} > max {b:g}")
-    if a < lo or b > hi:
-        raise ConfigError(f"{name}: range [{a:g}, {b:g}] outside the allowed [{lo:g}, {hi:g}]")
-    return (a, b)
-
-
-def _per_channel(name, v, lo_open=False):
-    vals = [v] * 6 if isinstance(v, (int, float)) and not isinstance(v, bool) else v
-    if not isinstance(vals, (list, tuple)) or len(vals) != 6:
-        raise ConfigError(f"{name}: expected a number or 6 numbers (x, y, z, phi, theta, psi), got {v!r}")
-    out = []
-    for i, a in enumerate(vals):
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
-            raise ConfigError(f"{name}[{i}]: expected a finite number, got {a!r}")
-        if a < 0 or (lo_open and a == 0):
-            raise ConfigError(f"{name}[{i}]: must be {'> 0' if lo_open else '>= 0'}, got {a:g}")
-        out.append(float(a))
-    return tuple(out)
-
-
-def _int(name, v, lo, hi):
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise ConfigError(f"{name}: expected an integer in [{lo}, {hi}], got {v!r}")
-    return v
+def _checked(name: str, field: Field, value):
+    v = check_value(name, field, value)
+    if field.kind == "vec" and field.length == 2:
+        if v[0] > v[1]:
+            raise ConfigError(f"{name}: min {v[0]:g} > max {v[1]:g}")
+        return (v[0], v[1])
+    return tuple(v) if field.kind == "vec" else v
 
 
 def from_dict(raw: dict) -> DisturbanceSet:
@@ -67,56 +57,30 @@ def from_dict(raw: dict) -> DisturbanceSet:
             "disturbance set: expected tables [disturbance], [model], [initial], [noise], [airframe]"
         )
     base = DisturbanceSet()
-    kw = {}
     for sec, table in raw.items():
-        if sec not in _SECTIONS:
-            raise ConfigError(f"disturbance set: unknown section [{sec}]; known: {', '.join(_SECTIONS)}")
+        if sec not in SCHEMA:
+            raise ConfigError(
+                f"disturbance set: unknown section [{sec}]{did_you_mean(sec, SCHEMA)}; "
+                f"known: {', '.join(SCHEMA)}"
+            )
         if not isinstance(table, dict):
             raise ConfigError(f"disturbance set: [{sec}] must be a table")
         for k in table:
-            if k not in _SECTIONS[sec]:
-                raise ConfigError(f"unknown key {sec}.{k!r}; known keys: {', '.join(_SECTIONS[sec])}")
-    d = raw.get("disturbance", {})
-    if "K" in d:
-        kw["K"] = _int("disturbance.K", d["K"], 0, 16)
-    if "J" in d:
-        kw["J"] = _int("disturbance.J", d["J"], 0, 16)
-    if "D" in d:
-        kw["D"] = _per_channel("disturbance.D", d["D"])
-    if "D_rate" in d:
-        kw["D_rate"] = _per_channel("disturbance.D_rate", d["D_rate"], lo_open=True)
-    if "omega" in d:
-        kw["omega"] = _range("disturbance.omega", d["omega"], 0.0, 1e4)
-    if "step_time" in d:
-        kw["step_time"] = _range("disturbance.step_time", d["step_time"], 0.0, 1e6)
-    if "rise" in d:
-        r = d["rise"]
-        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0:
-            raise ConfigError(f"disturbance.rise: expected a number >= 0 (0: D/D_rate), got {r!r}")
-        kw["rise"] = float(r)
-    m = raw.get("model", {})
-    for k in ("mass", "inertia"):
-        if k in m:
-            kw[k] = _range(f"model.{k}", m[k], -0.9, 10.0)
-    if "drag" in m:
-        kw["drag"] = _range("model.drag", m["drag"], -1.0, 10.0)
-    ini = raw.get("initial", {})
-    for k in OFFSET_GROUPS:
-        if k in ini:
-            kw[k] = _range(f"initial.{k}", ini[k], *((-1.5, 1.5) if k == "angle" else (-1e3, 1e3)))
-    if "rest" in ini:
-        if not isinstance(ini["rest"], bool):
-            raise ConfigError(f"initial.rest: expected true or false, got {ini['rest']!r}")
-        kw["rest"] = ini["rest"]
+            if k not in SCHEMA[sec]:
+                known = SCHEMA[sec]
+                raise ConfigError(
+                    f"unknown key {sec}.{k!r}{did_you_mean(k, known)}; known keys: {', '.join(known)}"
+                )
+    kw = {
+        k: _checked(f"{sec}.{k}", SCHEMA[sec][k], v)
+        for sec in ("disturbance", "model", "initial")
+        for k, v in raw.get(sec, {}).items()
+    }
     nz = raw.get("noise", {})
-    noise = list(base.noise)
-    for i, k in enumerate(OFFSET_GROUPS):
-        if k in nz:
-            v = nz[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ConfigError(f"noise.{k}: expected a standard deviation >= 0, got {v!r}")
-            noise[i] = float(v)
-    kw["noise"] = tuple(noise)
+    kw["noise"] = tuple(
+        _checked(f"noise.{k}", SCHEMA["noise"][k], nz[k]) if k in nz else base.noise[i]
+        for i, k in enumerate(OFFSET_GROUPS)
+    )
     if "airframe" in raw:  # the scenario family's checks and defaults
         table = families.validate_spec({"airframe": raw["airframe"]})["airframe"]
         kw["airframe"] = tuple((k, float(lo), float(hi)) for k, (lo, hi) in table.items())
