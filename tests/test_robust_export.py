@@ -74,7 +74,7 @@ def test_replay_gives_the_reported_cost_in_float64(attacked, capsys):
     "extra, needle",
     [
         (["--omega", "3", "1"], "disturbance.omega: min 3 > max 1"),
-        (["--D", "-1"], "disturbance.D[0]: must be >= 0"),
+        (["--D", "-1"], "disturbance.D[0]: -1 is out of range; expected 6 numbers in [0, inf)"),
         (["--budget", "2"], "smaller than one population"),
         (["--cost", "itea"], "unknown cost 'itea'"),
         (["--method", "gradient,bayes"], "unknown method 'bayes'"),
