@@ -194,10 +194,10 @@ def validate(raw: dict) -> dict:
     if not isinstance(raw, dict):
         raise ConfigError("configuration: expected a table of sections")
     for section in raw:
-        for key in raw[section] if isinstance(raw[section], dict) else ():
-            if f"{section}.{key}" in MOVED and section not in SECTIONS:
-                raise ConfigError(f"{section}.{key}: moved to {MOVED[f'{section}.{key}']}")
         if section not in SECTIONS:
+            for key in raw[section] if isinstance(raw[section], dict) else ():
+                if f"{section}.{key}" in MOVED:  # a section that is gone, such as [command_filter]
+                    raise ConfigError(f"{section}.{key}: moved to {MOVED[f'{section}.{key}']}")
             raise ConfigError(
                 f"unknown section {section!r}{did_you_mean(section, SECTIONS)}; "
                 f"known sections: {', '.join(SECTIONS)}"
