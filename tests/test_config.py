@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import jaxsmc
-from jaxsmc.sim.config import ConfigError, load, read_preset, validate
+from jaxsmc.sim.config import ConfigError, load, validate
+from jaxsmc.sim.files import read_preset
 from jaxsmc.sim.gains_file import apply_gains_file
 
 

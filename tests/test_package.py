@@ -36,3 +36,13 @@ def test_init_only_re_exports():
             assert obj.__name__.startswith("jaxsmc."), name
         elif name != "__version__":
             assert obj.__module__ != "jaxsmc", name
+
+
+def test_no_source_module_is_over_450_lines():
+    from pathlib import Path
+
+    src = Path(jaxsmc.__file__).parent
+    long = {
+        str(p.relative_to(src)): n for p in src.rglob("*.py") if (n := len(p.read_text().splitlines())) > 450
+    }
+    assert not long, f"split these modules (lines): {long}"

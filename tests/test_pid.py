@@ -12,7 +12,8 @@ import jaxsmc
 from jaxsmc.batch import families
 from jaxsmc.batch import scenarios as S
 from jaxsmc.control.pid import GAINS, CascadedPID
-from jaxsmc.sim.config import ConfigError, load, read_preset, validate
+from jaxsmc.sim.config import ConfigError, load, validate
+from jaxsmc.sim.files import read_preset
 from jaxsmc.sim.metrics import Metrics
 
 HOVER = [

@@ -55,10 +55,11 @@ def measure(preset: str, over: list, gains: str | None, n: int, T: float, seed: 
     import jaxsmc
     from jaxsmc.batch import families
     from jaxsmc.sim import config as C
+    from jaxsmc.sim.files import read_preset
     from jaxsmc.sim.gains_file import apply_gains_file
 
     # the overrides first (a controller.kind resets the gains), then the gains file
-    raw = C.apply_overrides(C.read_preset(preset), [f"sim.T={T}", *over])
+    raw = C.apply_overrides(read_preset(preset), [f"sim.T={T}", *over])
     raw = C.validate(apply_gains_file(raw, gains) if gains else raw)
     _, m = E.evaluate(jaxsmc.build(raw), families.load_spec("rest"), n=n, seed=seed, split="test")
     ok = ~np.asarray(m.diverged)

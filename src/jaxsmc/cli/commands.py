@@ -11,7 +11,8 @@ from pathlib import Path
 
 from .. import workflows as W
 from ..distributed import supervise
-from ..sim.config import ConfigError, load, read_toml
+from ..sim.config import ConfigError, load
+from ..sim.files import read_toml
 from ..tuner.config import TuningError, default_config, validate
 
 TUNE_OUT = "runs/tune"  # the run directory of ``jaxsmc tune`` without --out

@@ -33,7 +33,8 @@ import numpy as np
 from .._schema import ConfigError
 from .._version import __version__
 from ..io import toml_dumps
-from ..sim.config import read_toml, validate
+from ..sim.config import validate
+from ..sim.files import read_toml
 from . import set_toml
 from . import sets as Z
 

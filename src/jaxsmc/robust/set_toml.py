@@ -9,7 +9,7 @@ import dataclasses
 
 from .._schema import ConfigError, Field, check_value, did_you_mean
 from ..batch import families
-from ..sim.config import read_toml
+from ..sim.files import read_toml
 from .sets import OFFSET_GROUPS, DisturbanceSet
 
 

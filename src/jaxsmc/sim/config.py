@@ -17,8 +17,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import sys
-import tomllib
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +30,7 @@ from ..control.references import REFERENCE_DEFAULTS, REFERENCE_FIELDS
 from ..dynamics import actuators as _actuators  # noqa: F401  (registers the built-in actuators)
 from ..dynamics import disturbances as _disturbances  # noqa: F401  (registers the disturbance kinds)
 from ..dynamics import plant as _plant  # noqa: F401  (registers the built-in plants)
+from .files import parse_value
 from .integrators import INTEGRATORS
 
 __all__ = [
@@ -42,8 +41,6 @@ __all__ = [
     "check_value",
     "gain_specs",
     "load",
-    "read_preset",
-    "read_toml",
     "validate",
 ]
 
@@ -310,42 +307,6 @@ def substeps(sim: dict) -> int:
             f"sim.plant_dt = {h:g} s"
         )
     return n
-
-
-def preset_names() -> list[str]:
-    return sorted(
-        p.name[:-5]
-        for p in resources.files("jaxsmc").joinpath("presets").iterdir()
-        if p.name.endswith(".toml")
-    )
-
-
-def read_preset(name: str) -> dict:
-    """The raw dict of the packaged preset ``name`` (``paper``, ...), not yet validated."""
-    names = preset_names()
-    if name not in names:
-        raise ConfigError(f"unknown preset {name!r}; available: {', '.join(names)}")
-    return tomllib.loads(resources.files("jaxsmc").joinpath("presets", f"{name}.toml").read_text())
-
-
-def read_toml(path: str | Path, what: str = "file") -> dict:
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{what} {str(path)!r} does not exist") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {err}") from None
-
-
-def parse_value(text: str):
-    """Parse the right-hand side of ``--set KEY=VALUE`` as TOML (numbers, arrays, quoted strings);
-    a bare word is a string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        if text and all(ch.isalnum() or ch in "_-." for ch in text):
-            return text
-        raise ConfigError(f"cannot parse value {text!r}") from None
 
 
 def apply_overrides(raw: dict, overrides: list[str] | list[tuple[str, Any]] | dict) -> dict:

@@ -14,7 +14,8 @@ from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from .config import ConfigError, _kind, _say_once, _stage, gain_specs, read_toml
+from .config import ConfigError, _kind, _say_once, _stage, gain_specs
+from .files import read_toml
 
 
 def apply_gains_file(raw: dict, path: str | Path) -> dict:

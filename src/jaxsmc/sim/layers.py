@@ -22,7 +22,7 @@ KINDED = ("plant", "controller", "actuator", "reference")
 def _read(source: str, parent: Path | None) -> tuple[dict, str, Path | None]:
     """The raw dict of a preset name or a file path (relative to ``parent``), its label and its
     directory (None for a preset)."""
-    from .config import preset_names, read_preset, read_toml
+    from .files import preset_names, read_preset, read_toml
 
     looks_like_file = source.endswith(".toml") or "/" in source
     if not looks_like_file and source in preset_names():

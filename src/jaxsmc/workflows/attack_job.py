@@ -28,7 +28,8 @@ from ..robust import costs as C
 from ..robust import export as X
 from ..robust import sets as Z
 from ..sim.built import build
-from ..sim.config import ConfigError, read_toml
+from ..sim.config import ConfigError
+from ..sim.files import read_toml
 from ..sim.rollout import rollout, simulate
 from . import experiment
 
