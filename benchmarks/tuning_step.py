@@ -36,10 +36,12 @@ def tuning_config(horizon, batch, **optim):
     """The default tuning config at one training horizon and batch size; the chattering
     estimate's start is capped at half the horizon, so that short horizons stay valid."""
     tc = TU.default_config()
-    tc["optim"].update(horizons=[[0, horizon]], **optim)
-    tc["scenarios"]["batch"] = batch
-    tc["cost"]["chatter_from"] = min(tc["cost"]["chatter_from"], horizon / 2)
-    return tc
+    return TU.updated(
+        tc,
+        optim={"horizons": [[0, horizon]], **optim},
+        scenarios={"batch": batch},
+        cost={"chatter_from": min(tc.cost.chatter_from, horizon / 2)},
+    )
 
 
 def main():
@@ -89,13 +91,13 @@ def gradient_peak_bytes(tc, devs, T):
     """XLA's peak memory (arguments, outputs, temporaries) of the compiled training gradient of
     ``tc`` (training horizon ``T``)."""
     run = TU.Run(tc, devs)
-    norm = run.norm("train", run.pad(tc["scenarios"]["batch"]), T, train=True)
+    norm = run.norm("train", run.pad(tc.scenarios.batch), T, train=True)
     base = dataclasses.replace(run.cfg(T, train=True), ops=run.ops)
     sc = run.train_batch(0)
     fn = E.make_value_and_grad(
         base, sc, devs, TU.make_cost(tc, norm, train=True), has_aux=True, n_args=1, wrt=R.FIELDS
     )
-    w = jnp.asarray(tc["cost"]["w_chatter"], jnp.float32)
+    w = jnp.asarray(tc.cost.w_chatter, jnp.float32)
     return _peak_bytes(fn.lower(R.apply(base, run.params, run.u0), sc, w).compile())
 
 

@@ -217,7 +217,7 @@ def test_tune_shares_the_common_options(tmp_path):
     )
     args.preset_given = True
     tc = tune_config(args)
-    assert tc["base"]["surface"] == "tsmc" and tc["base"]["set"] == ["sim.dt=0.002"]
+    assert tc.base.surface == "tsmc" and tc.base.set == ("sim.dt=0.002",)
     raw = base_raw(tc, 1.0)
     assert raw["sim"]["dt"] == 0.002 and raw["gains"]["lam1"][0] == 100
     p = _cli("tune", "--resume", str(tmp_path), "--surface", "lsmc")
@@ -230,7 +230,7 @@ def test_tune_resume_continues_in_its_own_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     run = tmp_path / "run"
     run.mkdir()
-    (run / "config.toml").write_text(toml_dumps(tiny()))
+    (run / "config.toml").write_text(toml_dumps(tiny().to_dict()))
 
     def inputs(*argv):
         args = build_parser().parse_args(["tune", *argv])
@@ -247,7 +247,7 @@ def test_tune_resume_continues_in_its_own_directory(tmp_path, monkeypatch):
 
 def test_tune_says_what_it_compiles_and_which_step_it_kept(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
-    cfg.write_text(toml_dumps(tiny(baseline={"method": "none"})))
+    cfg.write_text(toml_dumps(tiny(baseline={"method": "none"}).to_dict()))
     assert main(["tune", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 0
     captured = capsys.readouterr()
     text = captured.out + captured.err

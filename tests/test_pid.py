@@ -206,7 +206,7 @@ def test_jaxsmc_tune_tunes_the_pid_gains_by_their_own_names(tmp_path):
         baseline={"method": "none"},
     )
     cfg = tmp_path / "tune.toml"
-    cfg.write_text(toml_dumps(tc))
+    cfg.write_text(toml_dumps(tc.to_dict()))
     assert main(["tune", "--config", str(cfg), "--out", str(tmp_path / "run")]) == 0
     gains = tomllib.loads((tmp_path / "run" / "gains.toml").read_text())["gains"]
     start = jaxsmc.load("pid")["gains"]

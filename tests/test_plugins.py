@@ -97,13 +97,13 @@ def test_a_plugin_runs_through_tune(stage, tmp_path):
         baseline={"method": "none"},
     )
     cfg = tmp_path / "tune.toml"
-    cfg.write_text(toml_dumps(tc))
+    cfg.write_text(toml_dumps(tc.to_dict()))
     out = tmp_path / "run"
     assert main(["tune", "--plugin", str(PLUGINS / plugin), "--config", str(cfg), "--out", str(out)]) == 0
     tuned = tomllib.loads((out / "gains.toml").read_text())["gains"]
     assert gain in tuned
     history = np.load(out / "gains_history.npz")[gain]  # the gain after every step
-    assert history.shape[0] == tc["optim"]["steps"] and np.all(np.isfinite(history))
+    assert history.shape[0] == tc.optim.steps and np.all(np.isfinite(history))
     assert not np.array_equal(history[0], history[-1])  # the optimiser moved it
 
 

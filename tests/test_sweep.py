@@ -12,11 +12,11 @@ def test_grid_and_run_config():
     pts = sweep.grid([0, 1], [0.1, 2.0], ["paper", "crazyflie"])
     assert len(pts) == 8 and pts[0]["name"] == "paper/seed0_w0.1" and pts[-1]["name"] == "crazyflie/seed1_w2"
     tc = sweep.run_config(pts[-1], quick=False)
-    assert tc["base"]["preset"] == "crazyflie" and tc["scenarios"]["seed"] == 1
-    assert tc["cost"]["w_chatter"] == 2.0 and tc["baseline"]["method"] == "none"
+    assert tc.base.preset == "crazyflie" and tc.scenarios.seed == 1
+    assert tc.cost.w_chatter == 2.0 and tc.baseline.method == "none"
     # a preset with its own tuning config keeps its own family; the others get the default's
-    assert tc["scenarios"]["family"] == sweep.base_config("crazyflie")["scenarios"]["family"]
-    assert sweep.run_config(pts[0], quick=True)["optim"]["steps"] == 4
+    assert tc.scenarios.family == sweep.base_config("crazyflie")["scenarios"]["family"]
+    assert sweep.run_config(pts[0], quick=True).optim.steps == 4
 
 
 def _row(preset, w, tracking, chatter):

@@ -1,5 +1,6 @@
 """The tuning config: defaults, validation errors that name the field, the base simulator config."""
 
+import dataclasses
 import tomllib
 from pathlib import Path
 
@@ -41,13 +42,32 @@ def test_tuning_folder_default_is_the_packaged_default():
     assert TC.validate(tomllib.loads(here.read_text())) == TC.default_config()
 
 
+def test_a_validated_config_is_frozen_typed_and_changed_by_updated():
+    tc = TC.default_config()
+    assert isinstance(tc.optim, TC.Optim) and isinstance(tc.optim.steps, int)
+    assert tc.optim.horizons == ((0, 2.0), (40, 4.0)) and isinstance(tc.tune.params, tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        tc.optim.steps = 3  # type: ignore[misc]
+    small = TC.updated(tc, optim={"steps": 3}, scenarios={"batch": 4})
+    assert (small.optim.steps, small.scenarios.batch, tc.optim.steps) == (3, 4, 100)
+    assert small.cost == tc.cost  # the other sections as they were
+    with pytest.raises(ConfigError, match=r"optim.steps: 0 is out of range; expected a whole number in \[1, inf\)"):
+        TC.updated(tc, optim={"steps": 0})
+    with pytest.raises(ConfigError, match=r"unknown key optim.'stepz' \(did you mean 'steps'\?\)"):
+        TC.updated(tc, optim={"stepz": 3})
+    with pytest.raises(ConfigError, match=r"unknown section \[optm\] \(did you mean 'optim'\?\)"):
+        TC.updated(tc, optm={"steps": 3})
+
+
 def test_validate_fills_every_default_and_base_raw_applies_the_horizon():
     tc = TC.validate({"base": {"set": ["sim.dt=0.002"]}})
-    assert tc.keys() == TC.SCHEMA.keys() and all(tc[s].keys() == TC.SCHEMA[s].keys() for s in tc)
+    assert tc.to_dict().keys() == TC.SCHEMA.keys()
+    assert all(tc.to_dict()[s].keys() == TC.SCHEMA[s].keys() for s in TC.SCHEMA)
+    assert TC.validate(tc.to_dict()) == tc  # what config.toml holds gives the config back
     raw = TC.base_raw(tc, 1.0)
     assert raw["sim"]["T"] == 1.0 and raw["sim"]["dt"] == 0.002
     assert raw["metrics"]["tv_from"] == 0.0
-    assert TC.base_raw(tc, 2.0, train=True)["metrics"]["tv_from"] == tc["cost"]["chatter_from"] == 1.0
+    assert TC.base_raw(tc, 2.0, train=True)["metrics"]["tv_from"] == tc.cost.chatter_from == 1.0
 
 
 def test_the_tuned_gains_come_from_the_base_controllers_table():
@@ -67,7 +87,7 @@ def test_the_long_horizon_check_needs_two_windows_and_whole_starts():
         ConfigError, match=r"eval.long_starts: expected a whole number in \[1, inf\), got 1.5"
     ):
         TC.validate({"eval": {"long_T": 60.0, "long_starts": 1.5}})
-    assert TC.validate({"eval": {"long_T": 60.0}})["eval"]["long_starts"] == 8
+    assert TC.validate({"eval": {"long_T": 60.0}}).eval.long_starts == 8
 
 
 def test_tune_checks_every_candidate_over_the_long_horizon():
@@ -99,8 +119,8 @@ def test_tune_set_routes_tuning_keys_to_the_tuning_config_and_the_rest_to_the_si
     from jaxsmc.cli.commands import tune_config
 
     tc = tune_config(_tune_args("--set", "optim.steps=7", "plant.m=0.9", "scenarios.family=rest"))
-    assert tc["optim"]["steps"] == 7 and tc["scenarios"]["family"] == "rest"
-    assert tc["base"]["set"][-1] == "plant.m=0.9"
+    assert tc.optim.steps == 7 and tc.scenarios.family == "rest"
+    assert tc.base.set[-1] == "plant.m=0.9"
     with pytest.raises(
         ConfigError, match=r"unknown key optim.'stepz' \(did you mean 'steps'\?\); known keys: steps"
     ):
@@ -113,10 +133,10 @@ def test_quick_shrinks_the_run_and_set_applies_after_it():
     from jaxsmc.cli.commands import tune_config
 
     tc = tune_config(_tune_args("--config", "tuning/crazyflie.toml", "--quick", "--set", "scenarios.test=8"))
-    assert tc["optim"]["steps"] == 6 and tc["optim"]["horizons"] == [[0, 2.0]]
-    assert tc["scenarios"]["batch"] == 8 and tc["scenarios"]["test"] == 8
-    assert tc["baseline"]["method"] == "none" and tc["eval"]["long_T"] == 0.0
-    assert tc["scenarios"]["family"] == "tuning/scenarios/crazyflie-airframe.toml"  # the rest is kept
+    assert tc.optim.steps == 6 and tc.optim.horizons == ((0, 2.0),)
+    assert tc.scenarios.batch == 8 and tc.scenarios.test == 8
+    assert tc.baseline.method == "none" and tc.eval.long_T == 0.0
+    assert tc.scenarios.family == "tuning/scenarios/crazyflie-airframe.toml"  # the rest is kept
 
 
 def test_a_run_that_keeps_its_start_writes_the_start_gains_exactly():

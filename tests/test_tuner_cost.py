@@ -41,17 +41,17 @@ def test_cost_of_the_normalising_batch_is_one_per_term_plus_safety():
     """Normalised by their own means every term averages 1, so the mean cost is the sum of the
     weights plus the safety term (softplus of the peaks' margins, by hand)."""
     tc = tiny(cost={"w_effort": 0.1, "w_adapt": 0.2})
-    c = tc["cost"]
+    c = tc.cost
     m = _metrics()
     total, terms = C.make_cost(tc, C.normalizers(m, tc))(m)
     for k in ("position", "attitude", "chatter", "effort", "adapt", "tracking"):
         assert float(jnp.mean(terms[k])) == pytest.approx(1.0, rel=1e-12), k
     sp = lambda x: np.log1p(np.exp(x))  # noqa: E731
     peak, tilt = np.max(np.asarray(m.peak_e)[:3], 0), np.max(np.asarray(m.peak_e)[3:5], 0)
-    safety = sp((peak - c["e_safe"]) / (0.1 * c["e_safe"])) + sp((tilt - c["a_safe"]) / (0.1 * c["a_safe"]))
+    safety = sp((peak - c.e_safe) / (0.1 * c.e_safe)) + sp((tilt - c.a_safe) / (0.1 * c.a_safe))
     np.testing.assert_allclose(np.asarray(terms["safety"]), safety, rtol=1e-10)
-    weights = c["w_position"] + c["w_attitude"] + c["w_chatter"] + c["w_effort"] + c["w_adapt"]
-    assert float(jnp.mean(total)) == pytest.approx(weights + c["w_safety"] * safety.mean(), rel=1e-12)
+    weights = c.w_position + c.w_attitude + c.w_chatter + c.w_effort + c.w_adapt
+    assert float(jnp.mean(total)) == pytest.approx(weights + c.w_safety * safety.mean(), rel=1e-12)
     # the tracking cost is ITAE here (the default); ISE changes the position term only by the measure
     ise = tiny(cost={"tracking": "ise"})
     pos = C.make_cost(ise, C.normalizers(m, ise))(m)[1]["position"]

@@ -191,7 +191,7 @@ def test_surrogate_gradients_finite_for_every_family(family):
     tc = tiny(scenarios={"family": family})
     run = TU.Run(tc, jax.devices()[:2])
     loss, terms, g = run.value_and_grad(run.u0, 0)
-    T, n = run.horizon(0), run.pad(tc["scenarios"]["batch"])
+    T, n = run.horizon(0), run.pad(tc.scenarios.batch)
     m = run.evaluate(run.u0, "train", n, T, train=True)
     cost = TU.make_cost(tc, run.norm("train", n, T, train=True), train=True)
     total, exact = cost(jax.tree.map(jnp.asarray, m))
@@ -313,7 +313,7 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
     from jaxsmc.io import toml_dumps
 
     cfgf = tmp_path / "tiny.toml"
-    cfgf.write_text(toml_dumps(tiny()))
+    cfgf.write_text(toml_dumps(tiny().to_dict()))
     out = tmp_path / "run"
     p = _cli("tune", "--config", str(cfgf), "--out", str(out))
     assert p.returncode == 0, p.stderr
@@ -333,7 +333,7 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
     assert set(table) == {"paper", "tuned (gradient)", "CMA-ES baseline"}
     for k in ("tracking", "tracking_ise", "tracking_itae"):
         assert table["paper"][k]["mean"] == pytest.approx(1.0, rel=1e-5), k
-    kind = tiny()["cost"]["tracking"]
+    kind = tiny().cost.tracking
     for row in table.values():  # the cost's measure is one of the two reported
         assert row["tracking"] == pytest.approx(row[f"tracking_{kind}"], rel=1e-6)
     g = str(out / "gains.toml")
@@ -346,7 +346,7 @@ def test_tune_cli_end_to_end_and_gains_load_everywhere(tmp_path):
         assert p.returncode == 0, (cmd, p.stderr)
     # resume with another config is refused; an existing run is not overwritten
     other = tmp_path / "other.toml"
-    other.write_text(toml_dumps(tiny(optim={"lr": 0.01})))
+    other.write_text(toml_dumps(tiny(optim={"lr": 0.01}).to_dict()))
     p = _cli("tune", "--config", str(other), "--resume", str(out))
     assert p.returncode == 2 and "another config" in p.stderr
     p = _cli("tune", "--config", str(cfgf), "--out", str(out))
@@ -410,7 +410,7 @@ def test_tune_cli_runs_the_cmaes_min_max_and_reports_it(tmp_path):
         baseline={"method": "none"},
     )
     cfgf = tmp_path / "es.toml"
-    cfgf.write_text(toml_dumps(tc))
+    cfgf.write_text(toml_dumps(tc.to_dict()))
     out = tmp_path / "run"
     p = _cli("tune", "--config", str(cfgf), "--out", str(out))
     assert p.returncode == 0, p.stderr

@@ -5,7 +5,7 @@ from jaxsmc.tuner.config import default_config, validate
 
 def tiny(**over) -> dict:
     """The packaged default shrunk (``over``: section -> fields to change), validated."""
-    tc = default_config()
+    tc = default_config().to_dict()
     tc["optim"].update(steps=4, val_every=2, checkpoint_every=2, horizons=[[0, 0.3]], warmup=1)
     tc["scenarios"].update(batch=4, val=4, test=4)
     tc["eval"]["T"] = 0.5

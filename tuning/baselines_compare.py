@@ -13,6 +13,7 @@ Compilation is warmed up before any clock starts.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -51,18 +52,18 @@ def main(argv=None):
         tc["scenarios"]["seed"] = seed
         tc = validate(tc)
         run = Run(tc, jax.devices(), log=lambda s: None)
-        n_test, T = tc["scenarios"]["test"], tc["eval"]["T"]
+        n_test, T = tc.scenarios.test, tc.eval.T
         # warm up every compiled piece before a clock starts
         run.value_and_grad(run.u0, 0)
-        B._train_cost(run, run.u0, run.horizon(tc["optim"]["steps"] - 1), 0, run.pad(tc["baseline"]["batch"]))
-        run.cost_of(run.u0, "val", tc["scenarios"]["val"], T)
+        B._train_cost(run, run.u0, run.horizon(tc.optim.steps - 1), 0, run.pad(tc.baseline.batch))
+        run.cost_of(run.u0, "val", tc.scenarios.val, T)
         test0 = run.cost_of(run.u0, "test", n_test, T)
         res = train(run, out / f"seed{seed}" / "gradient")
         wall = res["history"][-1]["wall_s"]
-        budget = tc["optim"]["steps"] * run.pad(tc["scenarios"]["batch"])
+        budget = tc.optim.steps * run.pad(tc.scenarios.batch)
         hist = [
             {
-                "rollouts": (r["step"]) * run.pad(tc["scenarios"]["batch"]),
+                "rollouts": (r["step"]) * run.pad(tc.scenarios.batch),
                 "seconds": r["wall_s"],
                 "val_total": r["val_total"],
             }
@@ -84,14 +85,12 @@ def main(argv=None):
         )
         variants = [("cmaes", s) for s in args.sigmas] + [("tpe", None)]
         for method, sigma in variants:
-            run.tc["baseline"]["method"] = method
-            if sigma is not None:
-                run.tc["baseline"]["sigma0"] = sigma
+            settings = dataclasses.replace(tc.baseline, method=method, sigma0=sigma or tc.baseline.sigma0)
             for mode, kw in (
                 ("rollouts", {"budget": budget}),
                 ("seconds", {"budget": 10**9, "seconds": wall}),
             ):
-                b = B.run_baseline(run, **kw)
+                b = B.run_baseline(run, **kw, settings=settings)
                 tag = f"{method}{'' if sigma is None else f' σ0={sigma:g}'} ({mode}) s{seed}"
                 curves[tag] = b["history"]
                 rows.append(

@@ -20,7 +20,6 @@ horizon, cost) is robust_compare.py's for the same options.
 
 from __future__ import annotations
 
-import copy
 import sys
 from pathlib import Path
 
@@ -44,7 +43,7 @@ def main(argv=None):
     jax = start_jax()
     import jax.numpy as jnp
 
-    from jaxsmc.tuner.config import validate
+    from jaxsmc.tuner.config import updated, validate
     from jaxsmc.tuner.run import Run
 
     tc = validate(robust_compare.small(load("default.toml"), args))
@@ -54,20 +53,19 @@ def main(argv=None):
     if missing:
         sys.exit(f"{ck}: no u.{missing[0]} (the tuned parameters here: {', '.join(run.u0)})")
     u = {k: jnp.asarray(z[f"u.{k}"], run.u0[k].dtype) for k in run.u0}
-    step = tc["optim"]["steps"] - 1  # the last horizon of the schedule, one fixed minibatch
+    step = tc.optim.steps - 1  # the last horizon of the schedule, one fixed minibatch
     _, t1, g1 = run.value_and_grad(u, step, 1.0)
     if args.term == "chatter":  # the loss is linear in the traced chattering weight
         _, _, g0 = run.value_and_grad(u, step, 0.0)
     else:  # w_adapt is not traced: the same loss with the term's weight one higher
-        tc2 = copy.deepcopy(tc)
-        tc2["cost"]["w_adapt"] += 1.0
-        g0, g1 = g1, Run(validate(tc2), jax.devices(), log=lambda s: None).value_and_grad(u, step, 1.0)[2]
+        tc2 = updated(tc, cost={"w_adapt": tc.cost.w_adapt + 1.0})
+        g0, g1 = g1, Run(tc2, jax.devices(), log=lambda s: None).value_and_grad(u, step, 1.0)[2]
     gc = {k: g1[k] - g0[k] for k in u}
     norm = float(jnp.sqrt(sum(jnp.sum(v * v) for v in gc.values())))
     if norm == 0.0:  # e.g. the adapt term while every zeta1 is below its floor (it grows at eta)
         print(f"{ck}: the {args.term} term's gradient is zero at these gains: no direction to step along")
         return
-    n_val, T = tc["scenarios"]["val"], tc["eval"]["T"]
+    n_val, T = tc.scenarios.val, tc.eval.T
     v0 = run.cost_of(u, "val", n_val, T)
     print(f"{ck}: training chattering term {float(t1['chatter']):.4f}, |{args.term} gradient| {norm:.4f}")
     print(

@@ -231,7 +231,7 @@ def main(argv=None):
         print(f"{label}: {best}, {wall[label]:.0f} s", flush=True)
     run = runs[plan[0][1]]
     tc = run.tc
-    n_test, T = tc["scenarios"]["test"], tc["eval"]["T"]
+    n_test, T = tc.scenarios.test, tc.eval.T
     cfg_eval = run.cfg(T)
     starts = run.pad(args.starts)
     ctx = A.Context(cfg_eval, dset, "itae", nominal_scale(cfg_eval), run.devices, starts)
@@ -255,14 +255,14 @@ def main(argv=None):
         )
         print(rows[-1], flush=True)
     nom = next((r for r in rows if r["gains"] == "nominal-tuned"), None)
-    r = tc["robust"]
+    r = tc.robust
     lines = [
-        f"Setting: --x0 {args.x0}, seed {args.seed}, {tc['optim']['steps']} steps of "
-        f"{tc['scenarios']['batch']} scenarios at "
-        f"{tc['optim']['horizons'][0][1]:g} s, cost.w_chatter {tc['cost']['w_chatter']:g}, "
-        f"chatter_cap {tc['cost']['chatter_cap']:g}, dual_rate {tc['cost']['dual_rate']:g}; cvar alpha "
-        f"{r['alpha']:g}; minmax pool {r['pool']} refreshed every {r['every']} steps by "
-        f"{r['attack_steps']} iterations on '{r['attack_cost']}', weight {r['weight']:g}. Tuning seconds: "
+        f"Setting: --x0 {args.x0}, seed {args.seed}, {tc.optim.steps} steps of "
+        f"{tc.scenarios.batch} scenarios at "
+        f"{tc.optim.horizons[0][1]:g} s, cost.w_chatter {tc.cost.w_chatter:g}, "
+        f"chatter_cap {tc.cost.chatter_cap:g}, dual_rate {tc.cost.dual_rate:g}; cvar alpha "
+        f"{r.alpha:g}; minmax pool {r.pool} refreshed every {r.every} steps by "
+        f"{r.attack_steps} iterations on '{r.attack_cost}', weight {r.weight:g}. Tuning seconds: "
         + ", ".join(f"{m} {w:.0f}" for m, w in wall.items())
         + "."
         + (
@@ -292,7 +292,7 @@ def main(argv=None):
             else ""
         ),
         "",
-        f"Held-out: {n_test} `test` scenarios of '{tc['scenarios']['family']}', {T:g} s, exact controller "
+        f"Held-out: {n_test} `test` scenarios of '{tc.scenarios.family}', {T:g} s, exact controller "
         "(paper = 1). Fresh attack: projected gradient ascent on the ITAE in tuning/robust_set.toml, "
         f"{starts} starts x {args.iters} iterations, the worst over seeds {', '.join(map(str, args.seeds))}.",
         "",

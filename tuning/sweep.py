@@ -22,7 +22,6 @@ Writes runs/sweep/sweep.md, sweep.csv, sweep.json and pareto.png.
 from __future__ import annotations
 
 import argparse
-import copy
 import csv
 import io
 import itertools
@@ -37,17 +36,18 @@ from pathlib import Path
 import _common
 
 from jaxsmc.io import atomic_write, toml_dumps, write_json
-from jaxsmc.tuner.config import validate
+from jaxsmc.tuner.config import TuneConfig, validate
 
 TUNED = "tuned (gradient)"
 
 
 def base_config(preset: str) -> dict:
-    """The tuning config a preset's runs start from (see the module docstring)."""
+    """The tuning config a preset's runs start from (see the module docstring), as TOML tables
+    with every section and its defaults."""
     own = _common.HERE / f"{preset}.toml"
     tc = tomllib.loads(own.read_text()) if own.exists() else _common.load()
     tc["base"]["preset"] = preset
-    return validate(tc)  # every section, with its defaults
+    return validate(tc).to_dict()
 
 
 def grid(seeds, weights, presets) -> list[dict]:
@@ -58,14 +58,15 @@ def grid(seeds, weights, presets) -> list[dict]:
     ]
 
 
-def run_config(point: dict, quick: bool) -> dict:
-    tc = copy.deepcopy(base_config(point["preset"]))
+def run_config(point: dict, quick: bool) -> TuneConfig:
+    """The validated tuning config of one run of the grid."""
+    tc = base_config(point["preset"])
     if quick:
         tc = _common.quick(tc)
     tc["scenarios"]["seed"] = point["seed"]
     tc["cost"]["w_chatter"] = point["w_chatter"]
     tc["baseline"]["method"] = "none"
-    return tc
+    return validate(tc)
 
 
 def tune(point: dict, root: Path, quick: bool, devices: int) -> str:
@@ -74,7 +75,7 @@ def tune(point: dict, root: Path, quick: bool, devices: int) -> str:
     if (where / "run" / "heldout.json").exists():
         return f"{point['name']}: done before"
     where.mkdir(parents=True, exist_ok=True)
-    atomic_write(where / "tune.toml", toml_dumps(run_config(point, quick)))
+    atomic_write(where / "tune.toml", toml_dumps(run_config(point, quick).to_dict()))
     cmd = [sys.executable, "-m", "jaxsmc.cli", "tune", "--config", str(where / "tune.toml")]
     ck = where / "run" / "checkpoint.npz"
     cmd += ["--resume", str(where / "run")] if ck.exists() else ["--out", str(where / "run")]
@@ -215,7 +216,7 @@ def main(argv=None) -> int:
         print("no finished runs to collect", file=sys.stderr)
         return 1
     front = pareto(rows)
-    kind = run_config(points[0], a.quick)["cost"]["tracking"].upper()
+    kind = run_config(points[0], a.quick).cost.tracking.upper()
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=[*rows[0], "on_front"], lineterminator="\n")
     w.writeheader()

@@ -13,7 +13,7 @@ from .. import workflows as W
 from ..distributed import supervise
 from ..sim.config import ConfigError, load
 from ..sim.files import read_toml
-from ..tuner.config import TuningError, default_config, validate
+from ..tuner.config import TuneConfig, TuningError, default_config, validate
 
 TUNE_OUT = "runs/tune"  # the run directory of ``jaxsmc tune`` without --out
 
@@ -331,14 +331,14 @@ def cmd_bench(args):
         print(res["table"])
 
 
-def tune_config(args) -> dict:
+def tune_config(args) -> TuneConfig:
     """The tuning config of ``jaxsmc tune``: the file (or the packaged default) with the shared
     options applied to its [base]: --preset, --surface, --gains (start gains) and --set, whose
     keys of a tuning section (``optim.steps=10``) set the tuning config and the others
     (``plant.m=0.03``) the simulator's (appended to ``base.set``); then ``--quick``'s size."""
     from ..tuner import config as TC
 
-    raw = read_toml(args.config, "tuning config") if args.config else default_config()
+    raw = read_toml(args.config, "tuning config") if args.config else default_config().to_dict()
     base = raw.setdefault("base", {})
     if args.preset_given:
         base["preset"] = args.preset
@@ -355,7 +355,7 @@ def tune_config(args) -> dict:
     return validate(TC.apply_tuning_overrides(raw, own))
 
 
-def tune_inputs(args) -> tuple[dict, Path]:
+def tune_inputs(args) -> tuple[TuneConfig, Path]:
     """The validated tuning config and run directory of ``jaxsmc tune``: a new run's (the config
     of :func:`tune_config`, ``--out``) or, with ``--resume DIR``, the run in DIR (its own
     config.toml; ``--config``, if given, must be the same)."""

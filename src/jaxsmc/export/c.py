@@ -34,7 +34,7 @@ import numpy as np
 from .. import __version__
 from .._schema import ConfigError
 from ..control import references
-from ..control.smc import ControllerParams, ControllerState
+from ..control.smc import ControllerState
 from ..dynamics import rotors as R
 from ..io import atomic_write
 from ..sim.built import Config, build
@@ -93,7 +93,7 @@ def gains_header(raw: dict, cfg: Config) -> str:
     params = cfg.controller_params()
     p = params.plant
     g = params.gains
-    wn = params.wn if isinstance(params, ControllerParams) else 0.0  # the PID has no command filter
+    wn = cfg.controller_leaves.wn if kind == "smc" else 0.0  # the PID has no command filter
     lim = params.limits  # smc and pid (check_exportable) both know their limits
     rotors = raw["actuator"]["kind"] == "rotors"
     aw = ANTI_WINDUP[c.get("anti_windup", "off")] if (kind == "smc" and lim is not None) else 0

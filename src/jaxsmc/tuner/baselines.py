@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.flatten_util
@@ -31,6 +32,7 @@ import numpy as np
 from .._schema import ConfigError
 from ..batch import evaluate as E
 from . import reparam as R
+from .config import Baseline
 from .cost import better, make_cost
 from .run import Run
 
@@ -40,12 +42,10 @@ LABELS = {"cmaes": "CMA-ES baseline", "tpe": "TPE baseline"}
 
 def _train_cost(run: Run, u, T, start, batch) -> float:
     """Mean exact-controller training cost of ``u`` on ``batch`` scenarios from ``start``."""
-    key = ("baseline", T, batch)
     sc = run.scenarios("train", batch, start=start)
     cfg = run.cfg(T, train=True)
-    if key not in run._evals:
-        run._evals[key] = E.make_evaluator(cfg, sc, run.devices)
-    m = run._evals[key](R.apply(cfg, run.params, u), sc)
+    fn = run.cache.get(("baseline-eval", T, batch), lambda: E.make_evaluator(cfg, sc, run.devices))
+    m = fn(R.apply(cfg, run.params, u), sc)
     total, _ = make_cost(run.tc, run.norm("train", batch, T, train=True), train=True)(
         jax.tree.map(jnp.asarray, m)
     )
@@ -58,12 +58,12 @@ class _Tracker:
     def __init__(self, run: Run, budget: int, seconds: float | None):
         self.run, self.budget, self.seconds = run, budget, seconds
         tc = run.tc
-        self.n_val, self.T_eval = tc["scenarios"]["val"], tc["eval"]["T"]
-        self.cap = tc["cost"]["chatter_cap"]
+        self.n_val, self.T_eval = tc.scenarios.val, tc.eval.T
+        self.cap = tc.cost.chatter_cap
         self.t0 = time.perf_counter()
         self.rollouts = 0
         v = run.cost_of(run.u0, "val", self.n_val, self.T_eval)
-        self.best = {"rollouts": 0, "val": v, "u": run.u0}
+        self.best: dict[str, Any] = {"rollouts": 0, "val": v, "u": run.u0}
         self.history = [{"rollouts": 0, "seconds": 0.0, "val_total": v["total"]}]
         self.next_check = budget // 4
         self.next_time = None if seconds is None else seconds / 4
@@ -95,21 +95,26 @@ class _Tracker:
 
 
 def cmaes_baseline(
-    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+    run: Run,
+    budget: int,
+    seconds: float | None = None,
+    progress: Callable | None = None,
+    settings: Baseline | None = None,
 ) -> dict:
     """CMA-ES (module docstring) for ``budget`` rollouts or ``seconds``; returns ``u`` (best on
-    validation), ``label``, ``iters`` (generations), ``rollouts``, ``val`` and ``history``."""
+    validation), ``label``, ``iters`` (generations), ``rollouts``, ``val`` and ``history``;
+    ``settings`` as :func:`run_baseline`'s."""
     import cma
 
-    b = run.tc["baseline"]
-    batch = run.pad(b["batch"] or run.tc["scenarios"]["batch"])
+    b = run.tc.baseline if settings is None else settings
+    batch = run.pad(b.batch or run.tc.scenarios.batch)
     flat0, unravel = jax.flatten_util.ravel_pytree(run.u0)
     x0 = np.asarray(flat0, np.float64)
-    lam = b["popsize"] or 4 + int(3 * math.log(x0.size))
+    lam = b.popsize or 4 + int(3 * math.log(x0.size))
     es = cma.CMAEvolutionStrategy(
-        x0, b["sigma0"], {"popsize": lam, "seed": run.tc["scenarios"]["seed"] + 1, "verbose": -9}
+        x0, b.sigma0, {"popsize": lam, "seed": run.tc.scenarios.seed + 1, "verbose": -9}
     )
-    T = run.horizon(run.tc["optim"]["steps"] - 1)
+    T = run.horizon(run.tc.optim.steps - 1)
     to_u = lambda x: unravel(jnp.asarray(x, flat0.dtype))  # noqa: E731
     _check_budget(budget, lam * batch, f"one generation ({lam} candidates x {batch} scenarios)")
     track = _Tracker(run, budget, seconds)
@@ -126,11 +131,15 @@ def cmaes_baseline(
         if progress is not None:
             progress(track.rollouts, budget)
     track.maybe_validate(lambda: to_u(es.mean), force=track.history[-1]["rollouts"] != track.rollouts)
-    return _result(track, "cmaes", gen, {"popsize": lam, "sigma0": b["sigma0"], "batch": batch})
+    return _result(track, "cmaes", gen, {"popsize": lam, "sigma0": b.sigma0, "batch": batch})
 
 
 def tpe_baseline(
-    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+    run: Run,
+    budget: int,
+    seconds: float | None = None,
+    progress: Callable | None = None,
+    settings: Baseline | None = None,
 ) -> dict:
     """optuna's TPE (module docstring) for ``budget`` rollouts or ``seconds``."""
     try:
@@ -140,11 +149,11 @@ def tpe_baseline(
             "baseline.method = 'tpe' needs optuna: pip install 'jaxsmc[bayes]' (or pip install optuna)"
         ) from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    b = run.tc["baseline"]
-    batch = run.pad(b["batch"] or run.tc["scenarios"]["batch"])
-    T = run.horizon(run.tc["optim"]["steps"] - 1)
+    b = run.tc.baseline if settings is None else settings
+    batch = run.pad(b.batch or run.tc.scenarios.batch)
+    T = run.horizon(run.tc.optim.steps - 1)
     start_vals = {k: np.asarray(v) for k, v in R.values(run.u0, run.params).items()}
-    sampler = optuna.samplers.TPESampler(seed=run.tc["scenarios"]["seed"] + 1)
+    sampler = optuna.samplers.TPESampler(seed=run.tc.scenarios.seed + 1)
     study = optuna.create_study(direction="minimize", sampler=sampler)
     study.enqueue_trial(
         {f"{p.name}[{i}]": float(v) for p in run.params for i, v in enumerate(np.ravel(start_vals[p.name]))}
@@ -204,12 +213,17 @@ def _result(track: _Tracker, method: str, iters: int, setup: dict) -> dict:
 
 
 def run_baseline(
-    run: Run, budget: int, seconds: float | None = None, progress: Callable | None = None
+    run: Run,
+    budget: int,
+    seconds: float | None = None,
+    progress: Callable | None = None,
+    settings: Baseline | None = None,
 ) -> dict:
     """The baseline that ``baseline.method`` names (:data:`METHODS`), with ``budget`` rollouts
-    (and at most ``seconds`` of wall clock, if given)."""
-    method = run.tc["baseline"]["method"]
+    (and at most ``seconds`` of wall clock, if given); ``settings``: the ``[baseline]`` section
+    to use instead of the run's (a comparison varies it on one compiled run)."""
+    method = (run.tc.baseline if settings is None else settings).method
     if method not in METHODS:
         raise ConfigError(f"baseline.method: expected one of {', '.join(METHODS)}, got {method!r}")
     fn = cmaes_baseline if method == "cmaes" else tpe_baseline
-    return fn(run, budget, seconds, progress)
+    return fn(run, budget, seconds, progress, settings)

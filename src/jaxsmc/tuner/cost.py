@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..sim.metrics import Metrics
-from .config import TuningError
+from .config import TuneConfig, TuningError
 
 
 def chatter_estimate(m: Metrics, t_from: float, T_eval: float) -> jax.Array:
@@ -56,16 +56,16 @@ def chatter_estimate(m: Metrics, t_from: float, T_eval: float) -> jax.Array:
     return jnp.asarray(m.tv_head + (T_eval - t_from) * m.tv_rate) / T_eval
 
 
-def _raw_terms(m: Metrics, tc: dict, train: bool = False) -> dict:
-    c = tc["cost"]
-    t_c = c["chatter_from"]
-    chatter = chatter_estimate(m, t_c, tc["eval"]["T"]) if train and t_c > 0 else m.tv_rate
-    tr = m.ise if c["tracking"] == "ise" else m.itae
+def _raw_terms(m: Metrics, tc: TuneConfig, train: bool = False) -> dict:
+    c = tc.cost
+    t_c = c.chatter_from
+    chatter = chatter_estimate(m, t_c, tc.eval.T) if train and t_c > 0 else m.tv_rate
+    tr = m.ise if c.tracking == "ise" else m.itae
     peak = jnp.max(m.peak_e[:3], axis=0)
     tilt = jnp.max(m.peak_e[3:5], axis=0)  # roll and pitch errors: the thrust law is singular at 90°
     safety = (
-        jax.nn.softplus((peak - c["e_safe"]) / (0.1 * c["e_safe"]))
-        + jax.nn.softplus((tilt - c["a_safe"]) / (0.1 * c["a_safe"]))
+        jax.nn.softplus((peak - c.e_safe) / (0.1 * c.e_safe))
+        + jax.nn.softplus((tilt - c.a_safe) / (0.1 * c.a_safe))
         + m.diverged.astype(peak.dtype)
     )
     return {
@@ -89,15 +89,15 @@ def soft_cap(t, cap: float):
     return jnp.where(t <= cap, t, cap * (1.0 + jnp.log(jnp.maximum(t, cap) / cap)))
 
 
-def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
+def make_cost(tc: TuneConfig, norm: dict, train: bool = False) -> Callable:
     """Per-scenario cost ``(metrics, w_chatter=None) -> (total (B,), terms)`` normalised by
     ``norm``; ``w_chatter`` (may be traced) replaces ``cost.w_chatter``: the multiplier of the
     chattering constraint in training (see :func:`dual_step`). ``train``: the training cost, whose
     chattering is :func:`chatter_estimate`'s when ``cost.chatter_from`` > 0."""
-    c = tc["cost"]
+    c = tc.cost
 
     def cost(m: Metrics, w_chatter=None):
-        w_c = c["w_chatter"] if w_chatter is None else w_chatter
+        w_c = c.w_chatter if w_chatter is None else w_chatter
         t = _raw_terms(m, tc, train)
         terms = {
             "position": t["position"] / norm["position"],
@@ -108,25 +108,25 @@ def make_cost(tc: dict, norm: dict, train: bool = False) -> Callable:
             "safety": t["safety"],
         }
         k = {
-            n: soft_cap(terms[n], c["term_cap"])
+            n: soft_cap(terms[n], c.term_cap)
             for n in ("position", "attitude", "chatter", "effort", "adapt", "safety")
         }
         total = (
-            c["w_position"] * k["position"]
-            + c["w_attitude"] * k["attitude"]
+            c.w_position * k["position"]
+            + c.w_attitude * k["attitude"]
             + w_c * k["chatter"]
-            + c["w_effort"] * k["effort"]
-            + c["w_adapt"] * k["adapt"]
-            + c["w_safety"] * k["safety"]
+            + c.w_effort * k["effort"]
+            + c.w_adapt * k["adapt"]
+            + c.w_safety * k["safety"]
         )
-        wt = c["w_position"] + c["w_attitude"]
-        terms["tracking"] = (c["w_position"] * terms["position"] + c["w_attitude"] * terms["attitude"]) / wt
+        wt = c.w_position + c.w_attitude
+        terms["tracking"] = (c.w_position * terms["position"] + c.w_attitude * terms["attitude"]) / wt
         return total, terms
 
     return cost
 
 
-def normalizers(m: Metrics, tc: dict, train: bool = False) -> dict:
+def normalizers(m: Metrics, tc: TuneConfig, train: bool = False) -> dict:
     """Means of the raw terms under the starting gains (never zero), over the scenarios that did
     not diverge; :class:`TuningError` if they all did (there is no scale to normalise by)."""
     ok = ~np.asarray(m.diverged)
@@ -164,17 +164,17 @@ def better(v: dict, best: dict | None, cap: float = 0.0, limit: float | None = N
     return best is None or key(v) < key(best)
 
 
-def dual_step(w: float, chatter: float, tc: dict) -> float:
+def dual_step(w: float, chatter: float, tc: TuneConfig) -> float:
     r"""Multiplier update of the chattering constraint :math:`TV/TV_0 \le` ``chatter_cap`` on
     validation (exact controller, evaluation horizon): exponentiated dual ascent
     :math:`w \leftarrow w\,\exp(\kappa\,(TV/(TV_0\,\text{cap}) - 1))`, :math:`\kappa` = ``dual_rate``,
     kept within 1/100 and 100 times ``cost.w_chatter``. Short training rollouts cannot see the
     chattering of a long one; the validation can, and the multiplier carries it into the gradient."""
-    c = tc["cost"]
-    if not c["dual_rate"]:
+    c = tc.cost
+    if not c.dual_rate:
         return w
-    lo, hi = math.log(0.01 * c["w_chatter"]), math.log(100.0 * c["w_chatter"])
+    lo, hi = math.log(0.01 * c.w_chatter), math.log(100.0 * c.w_chatter)
     if not math.isfinite(chatter):
         return float(math.exp(hi))
-    log_w = math.log(w) + c["dual_rate"] * (chatter / c["chatter_cap"] - 1.0)
+    log_w = math.log(w) + c.dual_rate * (chatter / c.chatter_cap - 1.0)
     return float(math.exp(min(max(log_w, lo), hi)))

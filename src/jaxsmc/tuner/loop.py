@@ -30,7 +30,7 @@ import optax
 
 from ..io import atomic_write, write_npz
 from . import reparam as R
-from .config import TuningError
+from .config import TuneConfig, TuningError
 from .cost import better, dual_step
 from .robust import val_worst
 from .run import Run
@@ -55,15 +55,13 @@ HISTORY = [
 ]
 
 
-def make_optimizer(tc: dict):
-    o = tc["optim"]
-    warm = max(1, o["warmup"])
-    sched = optax.warmup_cosine_decay_schedule(
-        0.0, o["lr"], warm, max(o["steps"], warm + 1), end_value=0.1 * o["lr"]
-    )
-    inner = optax.chain(optax.clip_by_global_norm(o["clip"]), optax.adam(sched))
+def make_optimizer(tc: TuneConfig):
+    o = tc.optim
+    warm = max(1, o.warmup)
+    sched = optax.warmup_cosine_decay_schedule(0.0, o.lr, warm, max(o.steps, warm + 1), end_value=0.1 * o.lr)
+    inner = optax.chain(optax.clip_by_global_norm(o.clip), optax.adam(sched))
     return optax.chain(
-        optax.apply_if_finite(inner, max_consecutive_errors=o["steps"] + 1),
+        optax.apply_if_finite(inner, max_consecutive_errors=o.steps + 1),
         optax.inject_hyperparams(optax.scale, hyperparam_dtype=np.float32)(step_size=1.0),
     )
 
@@ -168,15 +166,15 @@ def train_step(state: TrainState, batch: Gradient, opt) -> tuple[TrainState, dic
 
 
 def after_validation(
-    state: TrainState, v: dict, row: dict, tc: dict, dtypes: dict, limit: float | None = None
+    state: TrainState, v: dict, row: dict, tc: TuneConfig, limit: float | None = None
 ) -> tuple[TrainState, dict]:
     """The state and row after the validation ``v`` (:meth:`Run.cost_of`, with ``worst`` under
     ``robust.select = "attack"``) of ``state.u``: the chattering multiplier takes its
     :func:`dual_step`; gains better than the best (:func:`better`, with the validation cost
     ``limit`` of the robust selection) become the best; otherwise, with ``optim.rollback``, more
     diverged scenarios than the best or a cost above ``rollback`` times the best's restore the
-    best gains (cast to ``dtypes``), zero Adam's moments and halve the step size. Pure."""
-    o = tc["optim"]
+    best gains, zero Adam's moments and halve the step size. Pure."""
+    o = tc.optim
     row = {
         **row,
         "val_total": v["total"],
@@ -188,11 +186,11 @@ def after_validation(
     state = state._replace(w_chatter=np.asarray(dual_step(float(state.w_chatter), v["chatter"], tc)))
     assert state.best_step >= 0  # set by the first validation, before any step
     best = best_val(state)
-    if better(v, best, tc["cost"]["chatter_cap"], limit):
+    if better(v, best, tc.cost.chatter_cap, limit):
         return with_best(state, v), row
-    if o["rollback"] and (v["failures"] > best["failures"] or v["total"] > o["rollback"] * best["total"]):
+    if o.rollback and (v["failures"] > best["failures"] or v["total"] > o.rollback * best["total"]):
         state = state._replace(
-            u=_arrays(state.best_u, dtypes),
+            u=state.best_u,
             opt_state=with_lr_scale(reset_moments(state.opt_state), 0.5 * lr_scale(state.opt_state)),
         )
         row["rolled_back"] = 1
@@ -230,21 +228,17 @@ def validate_gains(run: Run, u: dict) -> dict:
     """The exact-controller validation of ``u`` (:meth:`Run.cost_of` on the ``val`` split at the
     evaluation horizon), with ``worst`` (:func:`val_worst`) under ``robust.select = "attack"``."""
     tc = run.tc
-    v = run.cost_of(u, "val", tc["scenarios"]["val"], tc["eval"]["T"])
-    return {**v, "worst": val_worst(run, u)} if tc["robust"]["select"] == "attack" else v
+    v = run.cost_of(u, "val", tc.scenarios.val, tc.eval.T)
+    return {**v, "worst": val_worst(run, u)} if tc.robust.select == "attack" else v
 
 
-def selection_limit(tc: dict, v0: dict) -> float | None:
+def selection_limit(tc: TuneConfig, v0: dict) -> float | None:
     """The validation cost limit of the robust selection (``robust.slack`` times the starting
     gains' validation ``v0``; inf without slack), or None under the nominal selection."""
-    if tc["robust"]["select"] != "attack":
+    if tc.robust.select != "attack":
         return None
-    slack = tc["robust"]["slack"]
+    slack = tc.robust.slack
     return slack * v0["total"] if slack else math.inf
-
-
-def _arrays(u: dict, dtypes: dict) -> dict:
-    return {k: jnp.asarray(np.asarray(a), dtypes[k]) for k, a in u.items()}
 
 
 def train(
@@ -267,21 +261,20 @@ def train(
     size from then on (short training rollouts cannot see every failure that a long validation
     rollout shows)."""
     tc, params = run.tc, run.params
-    o = tc["optim"]
+    o = tc.optim
     opt = make_optimizer(tc)
     u0 = start_u(run, u_start)
-    dtypes = {k: a.dtype for k, a in u0.items()}
-    state, log = init_state(opt, u0, tc["cost"]["w_chatter"]), Log([], [])
+    state, log = init_state(opt, u0, tc.cost.w_chatter), Log([], [])
     ck = out / "checkpoint.npz"
     if resume and ck.exists():
         state, log = _restore(ck, state)
         run.log(f"resuming at step {int(state.step)} from {ck}")
     t0 = time.perf_counter() - (log.history[-1]["wall_s"] if log.history else 0.0)
-    on_attack = tc["robust"]["select"] == "attack"
+    on_attack = tc.robust.select == "attack"
     limit = None
     if state.best_step < 0 or on_attack:  # the starting gains are the first candidate
         run.log(
-            f"validating the starting gains on {tc['scenarios']['val']} scenarios of {tc['eval']['T']:g} s "
+            f"validating the starting gains on {tc.scenarios.val} scenarios of {tc.eval.T:g} s "
             "(compiling the evaluator first: cached next time)"
         )
         v0 = validate_gains(run, u0)
@@ -289,7 +282,7 @@ def train(
             state = with_best(state, v0)
         limit = selection_limit(tc, v0)
     horizon = None
-    while (step := int(state.step)) < o["steps"]:
+    while (step := int(state.step)) < o.steps:
         if run.horizon(step) != horizon:
             run.log(
                 f"step {step + 1}: compiling the gradient at horizon {run.horizon(step):g} s "
@@ -299,9 +292,9 @@ def train(
         loss, terms, g = run.value_and_grad(state.u, step, float(state.w_chatter))
         state, row = train_step(state, Gradient(horizon, loss, terms, g), opt)
         step += 1
-        if step % o["val_every"] == 0 or step == o["steps"]:
+        if step % o.val_every == 0 or step == o.steps:
             v = validate_gains(run, state.u)
-            state, row = after_validation(state, v, row, tc, dtypes, limit)
+            state, row = after_validation(state, v, row, tc, limit)
             if row["rolled_back"]:
                 run.log(
                     f"step {step}: validation {v['total']:.4g} with {v['failures']} diverged "
@@ -311,21 +304,21 @@ def train(
         row["wall_s"] = time.perf_counter() - t0
         log.history.append(row)
         log.gains_history.append({k: a.tolist() for k, a in gain_values(state.u, params).items()})
-        if step % o["checkpoint_every"] == 0 or step == o["steps"]:
+        if step % o.checkpoint_every == 0 or step == o.steps:
             _save(out, state, log)
         if progress is not None:
-            progress(row, o["steps"])
-        if step >= 10 and row["skipped"] > o["max_skip_share"] * step:
+            progress(row, o.steps)
+        if step >= 10 and row["skipped"] > o.max_skip_share * step:
             _save(out, state, log)
             raise TuningError(
                 f"stopped at step {step}: {row['skipped']} of {step} steps had a "
                 f"non-finite gradient (more than optim.max_skip_share = "
-                f"{o['max_skip_share']}); try a smaller optim.lr or the 'smooth' surrogate"
+                f"{o.max_skip_share}); try a smaller optim.lr or the 'smooth' surrogate"
             )
     _write_history(out / "history.csv", log.history)
     write_gains_history(out / "gains_history.npz", log.gains_history)
     return {
-        "u": _arrays(state.best_u, dtypes),
+        "u": state.best_u,
         "step": int(state.best_step),
         "val": best_val(state),
         "final_u": state.u,

@@ -4,7 +4,7 @@ and the run's ``report.md`` (:func:`report_markdown`)."""
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 from typing import Any
 
 import jax
@@ -23,14 +23,13 @@ def heldout(run: Run, candidates: dict) -> dict:
     """Exact-controller metrics on the test split: per candidate, mean and 95th percentile of the
     tracking cost (paper = 1), chattering (paper = 1), effort (paper = 1) and position convergence
     time, and the failure rate."""
-    n, T = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
+    n, T = run.tc.scenarios.test, run.tc.eval.T
     norm = run.norm("test", n, T)
     cost = make_cost(run.tc, norm)
     # both tracking measures, each normalised by the paper gains' mean (the cost's is "tracking")
     kinds = {}
     for kind in ("ise", "itae"):
-        tk = copy.deepcopy(run.tc)
-        tk["cost"]["tracking"] = kind
+        tk = dataclasses.replace(run.tc, cost=dataclasses.replace(run.tc.cost, tracking=kind))
         kinds[kind] = make_cost(tk, normalizers(run.evaluate(run.u0, "test", n, T), tk))
     out = {}
     for name, u in candidates.items():
@@ -96,7 +95,7 @@ def gains_toml(run: Run, u: dict | None, note: str) -> str:
     gains themselves, not their round trip through the tuning's parametrisation, which moves
     them by an ulp), each value written at the precision it was computed in (the shortest decimal
     that reads back to the same float32 or float64: ``0.9``, not ``0.8999999761581421``)."""
-    cfg = run.cfg(run.tc["eval"]["T"])
+    cfg = run.cfg(run.tc.eval.T)
     if u is not None:
         cfg = R.apply(cfg, run.params, u)
     gains = {k: [_shortest(v) for v in np.asarray(a)] for k, a in cfg.gains.items()}
@@ -108,7 +107,7 @@ def gains_toml(run: Run, u: dict | None, note: str) -> str:
     out["meta"] = {
         "surface": run.controller,
         "controller": raw["controller"]["kind"],
-        "airframe": run.tc["base"]["preset"],
+        "airframe": run.tc.base.preset,
         "airframe_hash": airframe_hash(raw),
         "note": note,
     }
@@ -121,27 +120,27 @@ def report_markdown(run: Run, result: dict, es: dict | None, heldout_md: str, st
     :func:`jaxsmc.tuner.baselines.run_baseline` returned, or None), the
     held-out table (``heldout_md``) and the figures; ``start`` names the starting gains."""
     tc = run.tc
-    steps, batch = tc["optim"]["steps"], run.pad(tc["scenarios"]["batch"])
-    val_start = run.cost_of(run.u0, "val", tc["scenarios"]["val"], tc["eval"]["T"])["total"]
-    r = tc["robust"]
-    if r["method"] == "cmaes":
+    steps, batch = tc.optim.steps, run.pad(tc.scenarios.batch)
+    val_start = run.cost_of(run.u0, "val", tc.scenarios.val, tc.eval.T)["total"]
+    r = tc.robust
+    if r.method == "cmaes":
         how = (
             f"CMA-ES min-max (jaxsmc.tuner.robust_es): {steps} generations from sigma0 "
-            f"{r['sigma0']:g}, on the worst '{r['attack_cost']}' of a pool of {run.pad(r['pool'])} "
-            f"attacked points (refreshed every {r['every']} generations by {r['attack_starts']} starts x "
-            f"{r['attack_steps']} iterations) with {batch} training scenarios' chattering and cost as "
-            f"constraints (penalty {r['penalty']:g})"
+            f"{r.sigma0:g}, on the worst '{r.attack_cost}' of a pool of {run.pad(r.pool)} "
+            f"attacked points (refreshed every {r.every} generations by {r.attack_starts} starts x "
+            f"{r.attack_steps} iterations) with {batch} training scenarios' chattering and cost as "
+            f"constraints (penalty {r.penalty:g})"
         )
     else:
         how = (
             f"{steps} steps of {batch} scenarios ({steps * batch} rollouts), surrogate "
-            f"'{tc['optim']['surrogate']}', {tc['optim']['gradient']} mode"
+            f"'{tc.optim.surrogate}', {tc.optim.gradient} mode"
         )
     rep = [
         "# Tuning report",
         "",
         f"Tuned: {', '.join(p.name for p in run.params)} of "
-        f"{run.controller} on '{tc['scenarios']['family']}' scenarios; {how}. Best on validation at "
+        f"{run.controller} on '{tc.scenarios.family}' scenarios; {how}. Best on validation at "
         f"step {result['step']} (val cost {result['val']['total']:.3f}; {start} = {val_start:.3f}).",
         ""
         if es is None

@@ -63,29 +63,31 @@ def cvar_cost(cost, alpha: float):
 
 def value_and_grad(run, u, step, w_c):
     """The robust loss of ``robust.mode`` at ``u`` and its gradient: ``(loss, terms, grad)``."""
-    if run.tc["robust"]["mode"] == "cvar":
+    if run.tc.robust.mode == "cvar":
         return _cvar(run, u, step, w_c)
     return _minmax(run, u, step, w_c)
 
 
 def _cvar(run, u, step, w_c):
-    r = run.tc["robust"]
+    r = run.tc.robust
     T = run.horizon(step)
     sc = run.train_batch(step)
     cost = run.train_cost(T)
-    key = ("cvar", T)
-    if key not in run._evals:
-        run._evals[key] = E.make_evaluator(run.cfg(T, train=True), sc, run.devices)
-    m = run._evals[key](R.apply(run.cfg(T, train=True), run.params, u), sc)
+    evaluate = run.cache.get(
+        ("cvar-eval", T), lambda: E.make_evaluator(run.cfg(T, train=True), sc, run.devices)
+    )
+    m = evaluate(R.apply(run.cfg(T, train=True), run.params, u), sc)
     total, _ = cost(jax.tree.map(jnp.asarray, m), w_c)
     total = np.asarray(total, np.float64)
-    eta = jnp.asarray(np.quantile(total[np.isfinite(total)], r["alpha"]), w_c.dtype)
+    eta = jnp.asarray(np.quantile(total[np.isfinite(total)], r.alpha), w_c.dtype)
     base = run.surrogate_cfg(T)
-    if key not in run._grads:
-        run._grads[key] = E.make_value_and_grad(
-            base, sc, run.devices, cvar_cost(cost, r["alpha"]), has_aux=True, n_args=2, wrt=R.FIELDS
-        )
-    return run.grad_in_u(base, u, run._grads[key], sc, w_c, eta)
+    grad = run.cache.get(
+        ("cvar-grad", T),
+        lambda: E.make_value_and_grad(
+            base, sc, run.devices, cvar_cost(cost, r.alpha), has_aux=True, n_args=2, wrt=R.FIELDS
+        ),
+    )
+    return run.grad_in_u(base, u, grad, sc, w_c, eta)
 
 
 @dataclasses.dataclass
@@ -99,16 +101,18 @@ class Pool:
 
 
 def pool(run) -> Pool:
-    """The run's pool (made on first use)."""
-    if "pool" not in run._evals:
-        r = run.tc["robust"]
-        dset = set_toml.load_set(r["set"] or None)
+    """The run's pool (made on first use, kept in the run's cache and refreshed in place)."""
+
+    def make():
+        r = run.tc.robust
+        dset = set_toml.load_set(r.set or None)
         T = run.horizon(0)
         cfg = run.cfg(T, train=True)
-        n = run.pad(r["pool"])
+        n = run.pad(r.pool)
         ctx = A.Context(cfg, dset, _attack_cost(run, T), _attack_scale(run, T), run.devices, n)
-        run._evals["pool"] = Pool(dset, ctx)
-    return run._evals["pool"]
+        return Pool(dset, ctx)
+
+    return run.cache.get(("pool",), make)
 
 
 def _attack_cost(run, T):
@@ -120,7 +124,7 @@ def _attack_cost(run, T):
 
 def _named_cost(run, tuning_cost):
     """``robust.attack_cost`` as an attack cost: ``tuning_cost``'s total, or the named cost."""
-    name = run.tc["robust"]["attack_cost"]
+    name = run.tc.robust.attack_cost
     if name != "tuning":
         return C.get(name)
     return lambda m, scale: tuning_cost(m)[0]
@@ -138,29 +142,29 @@ VAL_ATTACK_SEED = 9001
 def val_worst(run, u) -> float:
     """The worst ``robust.attack_cost`` that the validation attack finds at the gains ``u``
     (module docstring); its starts have a seed of their own, fixed for the run."""
-    r, tc = run.tc["robust"], run.tc
-    T = tc["eval"]["T"]
-    if "val_attack" not in run._evals:
-        norm = run.norm("val", tc["scenarios"]["val"], T)
-        fn, dset = _named_cost(run, make_cost(tc, norm)), set_toml.load_set(r["set"] or None)
-        run._evals["val_attack"] = A.Context(
-            run.cfg(T), dset, fn, _scale(norm, T), run.devices, run.pad(r["val_starts"])
-        )
-    ctx = run._evals["val_attack"]
+    r, tc = run.tc.robust, run.tc
+    T = tc.eval.T
+
+    def make():
+        norm = run.norm("val", tc.scenarios.val, T)
+        fn, dset = _named_cost(run, make_cost(tc, norm)), set_toml.load_set(r.set or None)
+        return A.Context(run.cfg(T), dset, fn, _scale(norm, T), run.devices, run.pad(r.val_starts))
+
+    ctx = run.cache.get(("val-attack",), make)
     ctx.cfg = R.apply(run.cfg(T), run.params, u)
-    seed = VAL_ATTACK_SEED + tc["scenarios"]["seed"]
-    worst, _ = A.gradient_attack(ctx, r["val_iters"] * ctx.starts, seed=seed, keep=1)
+    seed = VAL_ATTACK_SEED + tc.scenarios.seed
+    worst, _ = A.gradient_attack(ctx, r.val_iters * ctx.starts, seed=seed, keep=1)
     assert worst.values is not None  # an attack of at least one iteration keeps its worst point
     return float(worst.values[0])
 
 
 def _attack_scale(run, T) -> dict:
-    return _scale(run.norm("train", run.pad(run.tc["scenarios"]["batch"]), T, train=True), T)
+    return _scale(run.norm("train", run.pad(run.tc.scenarios.batch), T, train=True), T)
 
 
 def refresh(run, u, step) -> Pool:
     """Attack the pool at the gains ``u`` (``robust.attack_steps`` gradient iterations)."""
-    r = run.tc["robust"]
+    r = run.tc.robust
     P = pool(run)
     T = run.horizon(step)
     P.ctx.cfg = R.apply(run.cfg(T, train=True), run.params, u)
@@ -169,24 +173,24 @@ def refresh(run, u, step) -> Pool:
     n = P.ctx.starts
     start = P.points
     if start is None:
-        key = jax.random.fold_in(jax.random.key(run.tc["scenarios"]["seed"]), 77)
+        key = jax.random.fold_in(jax.random.key(run.tc.scenarios.seed), 77)
         start = Z.sample(P.dset, key, n, P.ctx.cfg.x0.dtype)
     resume = {"iter": 0, "points": start, "worst": A.Worst(n), "history": []}
-    worst, _ = A.gradient_attack(P.ctx, r["attack_steps"] * n, keep=n, resume=resume)
+    worst, _ = A.gradient_attack(P.ctx, r.attack_steps * n, keep=n, resume=resume)
     P.points, P.refreshed_at = worst.points, step
     return P
 
 
 def _minmax(run, u, step, w_c):
-    r = run.tc["robust"]
+    r = run.tc.robust
     P = pool(run)
-    if P.points is None or step - P.refreshed_at >= r["every"]:
+    if P.points is None or step - P.refreshed_at >= r.every:
         P = refresh(run, u, step)
     T = run.horizon(step)
     base = run.surrogate_cfg(T)
-    key = ("pool", T)
-    if key not in run._grads:
-        run._grads[key] = E.make_value_and_grad(
+    grad = run.cache.get(
+        ("pool-grad", T),
+        lambda: E.make_value_and_grad(
             base,
             P.points,
             run.devices,
@@ -195,9 +199,10 @@ def _minmax(run, u, step, w_c):
             n_args=1,
             wrt=R.FIELDS,
             apply=Z.applier(P.dset),
-        )
-    loss_p, terms_p, g_p = run.grad_in_u(base, u, run._grads[key], jax.tree.map(np.asarray, P.points), w_c)
-    w = r["weight"]
+        ),
+    )
+    loss_p, terms_p, g_p = run.grad_in_u(base, u, grad, jax.tree.map(np.asarray, P.points), w_c)
+    w = r.weight
     if w == 1.0:  # the pure min-max: the minibatch is not rolled out
         return loss_p, terms_p, g_p
     loss_t, terms_t, g_t = run.value_and_grad(u, step, w_c, plain=True)

@@ -120,17 +120,17 @@ class _Problem:
     terms."""
 
     def __init__(self, run: Run):
-        tc, r = run.tc, run.tc["robust"]
-        self.run, self.T = run, tc["eval"]["T"]
+        tc, r = run.tc, run.tc.robust
+        self.run, self.T = run, tc.eval.T
         self.cfg = run.cfg(self.T)
-        dset = set_toml.load_set(r["set"] or None)
-        norm = run.norm("val", tc["scenarios"]["val"], self.T)
+        dset = set_toml.load_set(r.set or None)
+        norm = run.norm("val", tc.scenarios.val, self.T)
         cost, scale = _named_cost(run, make_cost(tc, norm)), _scale(norm, self.T)
-        self.size = run.pad(r["pool"])
+        self.size = run.pad(r.pool)
         self.add = min(self.size, run.pad(max(1, self.size // 4)))
         self.score = A.Context(self.cfg, dset, cost, scale, run.devices, self.size)
-        self.attacker = A.Context(self.cfg, dset, cost, scale, run.devices, run.pad(r["attack_starts"]))
-        self.batch = run.pad(tc["scenarios"]["batch"])
+        self.attacker = A.Context(self.cfg, dset, cost, scale, run.devices, run.pad(r.attack_starts))
+        self.batch = run.pad(tc.scenarios.batch)
 
     def _at(self, ctx: A.Context, u) -> A.Context:
         ctx.cfg = R.apply(self.cfg, self.run.params, u)
@@ -142,10 +142,8 @@ class _Problem:
     def attack(self, u, generation: int, n: int) -> Z.Point:
         """The ``n`` worst points that an attack on ``u`` finds (starts of its own per generation)."""
         ctx = self._at(self.attacker, u)
-        seed = POOL_SEED + self.run.tc["scenarios"]["seed"] + 1000 * generation
-        worst, _ = A.gradient_attack(
-            ctx, self.run.tc["robust"]["attack_steps"] * ctx.starts, seed=seed, keep=n
-        )
+        seed = POOL_SEED + self.run.tc.scenarios.seed + 1000 * generation
+        worst, _ = A.gradient_attack(ctx, self.run.tc.robust.attack_steps * ctx.starts, seed=seed, keep=n)
         assert worst.points is not None  # an attack keeps its worst points
         return worst.points  # n of them: the config holds pool <= attack_starts x attack_steps
 
@@ -164,8 +162,8 @@ def cmaes_minmax(
     ``run.u0``'s value; one the run does not tune is refused)."""
     import cma
 
-    tc, r = run.tc, run.tc["robust"]
-    o = tc["optim"]
+    tc, r = run.tc, run.tc.robust
+    o = tc.optim
     u0 = start_u(run, u_start)
     prob = _Problem(run)
     flat0, unravel = jax.flatten_util.ravel_pytree(u0)
@@ -175,11 +173,11 @@ def cmaes_minmax(
         st = _restore(ck)
         run.log(f"resuming at generation {st['generation']} from {ck}")
     else:
-        lam = r["popsize"] or 4 + int(3 * math.log(flat0.size))
+        lam = r.popsize or 4 + int(3 * math.log(flat0.size))
         es = cma.CMAEvolutionStrategy(
             np.asarray(flat0, np.float64),
-            r["sigma0"],
-            {"popsize": lam, "seed": tc["scenarios"]["seed"] + 1, "verbose": -9},
+            r.sigma0,
+            {"popsize": lam, "seed": tc.scenarios.seed + 1, "verbose": -9},
         )
         pool = prob.attack(u0, 0, prob.size)
         t = prob.train_terms(u0)
@@ -197,10 +195,10 @@ def cmaes_minmax(
         }
     es, pool = st["es"], st["pool"]
     limit = selection_limit(tc, st["v0"])
-    cap = tc["cost"]["chatter_cap"]
+    cap = tc.cost.chatter_cap
     t0 = time.perf_counter() - (st["history"][-1]["wall_s"] if st["history"] else 0.0)
-    for g in range(st["generation"] + 1, o["steps"] + 1):
-        if g > 1 and (g - 1) % r["every"] == 0:  # the last generation's mean attacked
+    for g in range(st["generation"] + 1, o.steps + 1):
+        if g > 1 and (g - 1) % r.every == 0:  # the last generation's mean attacked
             done = to_u(es.mean)
             pool = merge_pool(pool, prob.pool_costs(done, pool), prob.attack(done, g - 1, prob.add))
         X = es.ask()
@@ -210,9 +208,7 @@ def cmaes_minmax(
             w = prob.pool_costs(u, pool)
             worst = float(np.max(w)) if np.all(np.isfinite(w)) else math.inf
             terms = prob.train_terms(u)
-            f = penalised(
-                worst, st["worst0"], terms, st["total0"], cap, r["slack"], r["penalty"], r["weight"]
-            )
+            f = penalised(worst, st["worst0"], terms, st["total0"], cap, r.slack, r.penalty, r.weight)
             scored.append((f, worst, terms))
         es.tell(X, [s[0] for s in scored])
         f, worst, terms = min(scored, key=lambda s: s[0])
@@ -226,12 +222,12 @@ def cmaes_minmax(
             grad_norm=None,
             skipped=0,
             lr_scale=1.0,
-            w_chatter=r["penalty"],
+            w_chatter=r.penalty,
             rolled_back=0,
             pool_worst=worst,
             sigma=float(es.sigma),
         )
-        if g % o["val_every"] == 0 or g == o["steps"]:
+        if g % o.val_every == 0 or g == o.steps:
             v = validate_gains(run, mean)
             row.update(
                 val_total=v["total"],
@@ -254,7 +250,7 @@ def cmaes_minmax(
         )
         _save(ck, st)
         if progress is not None:
-            progress(row, o["steps"])
+            progress(row, o.steps)
     _write_history(Path(out) / "history.csv", st["history"], HISTORY + EXTRA)
     write_gains_history(Path(out) / "gains_history.npz", st["gains_history"])
     return {

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +25,7 @@ from ..sim.built import build, with_horizon
 from ..sim.metrics import Metrics
 from ..sim.rollout import rollout
 from . import reparam as R
-from .config import base_raw, controller_name, tuned_params
+from .config import TuneConfig, base_raw, controller_name, tuned_params
 from .cost import make_cost, normalizers
 
 
@@ -39,34 +40,66 @@ def _metrics(cfg, scenarios, adjoint=None) -> Metrics:
     return rollout(S.apply(cfg, scenarios), store=False, adjoint=adjoint).metrics
 
 
-@dataclasses.dataclass
-class Run:
-    """Everything one tuning run needs, built from a validated tuning config ``tc``."""
+class Cache:
+    """What a run builds on first use and keeps: the simulator configs per horizon, the compiled
+    evaluators and gradients, the normalisers and the robust cost's attack contexts, each under a
+    key of its kind and arguments (``("eval", split, n, T, train)``): things that only save building
+    twice, and one piece of state, the min-max run's attacked pool (:class:`jaxsmc.tuner.robust.Pool`,
+    refreshed in place every ``robust.every`` steps)."""
 
-    tc: dict
+    def __init__(self):
+        self._items: dict = {}
+
+    def get(self, key: tuple, make: Callable):
+        """The item under ``key``, made by ``make()`` the first time."""
+        if key not in self._items:
+            self._items[key] = make()
+        return self._items[key]
+
+    def __getitem__(self, key: tuple):
+        return self._items[key]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Run:
+    """One tuning run: the validated tuning config ``tc``, the devices, and what follows from them
+    (tuned parameters, scenario family and split keys, the base config built once, the surrogate
+    derivatives, the starting point ``u0``), all immutable, plus a :class:`Cache` of what it has
+    compiled. ``log`` gets the run's lines."""
+
+    tc: TuneConfig
     devices: list
     log: Callable = print
+    params: tuple = dataclasses.field(init=False)
+    controller: str = dataclasses.field(init=False)
+    spec: Any = dataclasses.field(init=False)
+    keys: dict = dataclasses.field(init=False)
+    base: Any = dataclasses.field(init=False)
+    ops: Any = dataclasses.field(init=False)
+    u0: dict = dataclasses.field(init=False)
+    cache: Cache = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         tc = self.tc
-        self.params = tuned_params(tc)
-        self.controller = controller_name(tc)
-        self.spec = families.load_spec(tc["scenarios"]["family"])
-        seed = tc["scenarios"]["seed"]
-        self.keys = {s: S.split_key(seed, s) for s in S.SPLITS}
-        self._cfgs, self._grads, self._evals, self._norms = {}, {}, {}, {}
-        self.base = build(base_raw(tc))  # read once; each horizon replaces fields of it
-        self.ops = surrogates.make(tc["optim"]["surrogate"])
-        self.u0 = R.initial_u(self.cfg(tc["eval"]["T"]), self.params)
+        derived = {
+            "params": tuned_params(tc),
+            "controller": controller_name(tc),
+            "spec": families.load_spec(tc.scenarios.family),
+            "keys": {s: S.split_key(tc.scenarios.seed, s) for s in S.SPLITS},
+            "cache": Cache(),
+            "base": build(base_raw(tc)),  # read once; each horizon replaces fields of it
+            "ops": surrogates.make(tc.optim.surrogate),
+        }
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)  # a frozen dataclass sets its derived fields once
+        object.__setattr__(self, "u0", R.initial_u(self.cfg(tc.eval.T), self.params))
 
     def cfg(self, T, train: bool = False):
         """Simulator config at horizon ``T``; ``train``: the training cost's, whose chattering index
         counts from ``cost.chatter_from`` on (see :func:`base_raw`)."""
-        if (T, train) not in self._cfgs:
-            chatter_from = self.tc["cost"]["chatter_from"]
-            tv_from = chatter_from if train and chatter_from > 0 else None
-            self._cfgs[T, train] = with_horizon(self.base, T, tv_from)
-        return self._cfgs[T, train]
+        chatter_from = self.tc.cost.chatter_from
+        tv_from = chatter_from if train and chatter_from > 0 else None
+        return self.cache.get(("cfg", T, train), lambda: with_horizon(self.base, T, tv_from))
 
     def surrogate_cfg(self, T, train: bool = True):
         """:meth:`cfg` with the surrogate derivatives of ``optim.surrogate``: what the gradient
@@ -83,18 +116,18 @@ class Run:
     def evaluate(self, u, split, n, T, train: bool = False) -> Metrics:
         """Exact-controller metrics of ``n`` scenarios of ``split`` (numpy)."""
         cfg = R.apply(self.cfg(T, train), self.params, u)
-        key = (split, n, T, train)
         sc = self.scenarios(split, self.pad(n))
-        if key not in self._evals:
-            self._evals[key] = E.make_evaluator(self.cfg(T, train), sc, self.devices)
-        m = jax.tree.map(np.asarray, self._evals[key](cfg, sc))
+        fn = self.cache.get(
+            ("eval", split, n, T, train), lambda: E.make_evaluator(self.cfg(T, train), sc, self.devices)
+        )
+        m = jax.tree.map(np.asarray, fn(cfg, sc))
         return jax.tree.map(lambda a: a[..., :n], m)
 
     def norm(self, split, n, T, train: bool = False):
-        key = (split, n, T, train)
-        if key not in self._norms:
-            self._norms[key] = normalizers(self.evaluate(self.u0, split, n, T, train), self.tc, train)
-        return self._norms[key]
+        return self.cache.get(
+            ("norm", split, n, T, train),
+            lambda: normalizers(self.evaluate(self.u0, split, n, T, train), self.tc, train),
+        )
 
     def cost_of(self, u, split, n, T) -> dict:
         """Exact-controller cost terms (means, paper-normalised) of ``u`` on a split."""
@@ -107,12 +140,12 @@ class Run:
         }
 
     def horizon(self, step):
-        return [T for s0, T in self.tc["optim"]["horizons"] if step >= s0][-1]
+        return [T for s0, T in self.tc.optim.horizons if step >= s0][-1]
 
     def train_batch(self, step):
-        sc = self.tc["scenarios"]
-        b = self.pad(sc["batch"])
-        return self.scenarios("train", b, start=(step // sc["reuse"]) * b)
+        sc = self.tc.scenarios
+        b = self.pad(sc.batch)
+        return self.scenarios("train", b, start=(step // sc.reuse) * b)
 
     def value_and_grad(self, u, step, w_chatter=None, plain: bool = False):
         """Surrogate-mode training loss (mean, with its terms) and its gradient in ``u``;
@@ -120,9 +153,9 @@ class Run:
         ``robust.mode`` other than ``"none"`` (and not ``plain``) the robust loss of
         :mod:`jaxsmc.tuner.robust`."""
         w_c = jnp.asarray(
-            self.tc["cost"]["w_chatter"] if w_chatter is None else w_chatter, jax.tree.leaves(u)[0].dtype
+            self.tc.cost.w_chatter if w_chatter is None else w_chatter, jax.tree.leaves(u)[0].dtype
         )
-        mode = self.tc["robust"]["mode"]
+        mode = self.tc.robust.mode
         if mode != "none" and not plain:
             from . import robust
 
@@ -131,18 +164,18 @@ class Run:
         sc = self.train_batch(step)
         cost = self.train_cost(T)
         base = self.surrogate_cfg(T)
-        if self.tc["optim"]["gradient"] == "forward":
+        if self.tc.optim.gradient == "forward":
             return self._forward_mode(u, base, sc, cost, T, w_c)
-        if T not in self._grads:
-            self._grads[T] = E.make_value_and_grad(
-                base, sc, self.devices, cost, has_aux=True, n_args=1, wrt=R.FIELDS
-            )
-        return self.grad_in_u(base, u, self._grads[T], sc, w_c)
+        fn = self.cache.get(
+            ("grad", T),
+            lambda: E.make_value_and_grad(base, sc, self.devices, cost, has_aux=True, n_args=1, wrt=R.FIELDS),
+        )
+        return self.grad_in_u(base, u, fn, sc, w_c)
 
     def train_cost(self, T):
         """The per-scenario training cost at horizon ``T`` (normalised on the training split)."""
         return make_cost(
-            self.tc, self.norm("train", self.pad(self.tc["scenarios"]["batch"]), T, train=True), train=True
+            self.tc, self.norm("train", self.pad(self.tc.scenarios.batch), T, train=True), train=True
         )
 
     def grad_in_u(self, base, u, fn, sc, *args):
@@ -157,9 +190,8 @@ class Run:
 
     def _forward_mode(self, u, base, sc, cost, T, w_c):
         """Forward-mode sensitivities (``jax.jacfwd``: one JVP per tuned scalar, the DiffTune way)."""
-        key = ("fwd", T)
-        if key not in self._grads:
 
+        def make():
             def loss(uu, s, w):
                 # forward mode cannot go through hand-written VJPs: the adjoint turns them off
                 total, terms = cost(_metrics(R.apply(base, self.params, uu), s, ForwardMode()), w)
@@ -170,5 +202,6 @@ class Run:
                 jac = jax.jacfwd(lambda v: loss(v, s, w)[0])(uu)
                 return val, terms, jac
 
-            self._grads[key] = jax.jit(vg)
-        return self._grads[key](u, sc, w_c)
+            return jax.jit(vg)
+
+        return self.cache.get(("fwd", T), make)(u, sc, w_c)

@@ -9,7 +9,7 @@ a run's context and training gradient), :mod:`~jaxsmc.tuner.loop` (the optimiser
 
 from . import reparam as R  # noqa: F401  (``tuning.R``, as the single module offered it)
 from .baselines import cmaes_baseline, run_baseline, tpe_baseline
-from .config import DEFAULTS, SCHEMA, TuningError, base_raw, default_config, validate
+from .config import DEFAULTS, SCHEMA, TuneConfig, TuningError, base_raw, default_config, updated, validate
 from .cost import better, chatter_estimate, dual_step, make_cost, normalizers, soft_cap
 from .loop import (
     HISTORY,
@@ -38,6 +38,7 @@ __all__ = [
     "Log",
     "Run",
     "TrainState",
+    "TuneConfig",
     "TuningError",
     "after_validation",
     "base_raw",
@@ -63,6 +64,7 @@ __all__ = [
     "tpe_baseline",
     "train",
     "train_step",
+    "updated",
     "validate",
     "with_best",
 ]

@@ -21,7 +21,7 @@ from ..sim.config import validate
 from ..sim.gains_file import apply_gains_file
 from ..tuner import reparam as R
 from ..tuner.baselines import run_baseline
-from ..tuner.config import base_raw
+from ..tuner.config import TuneConfig, base_raw
 from ..tuner.loop import gain_values, train
 from ..tuner.report import gains_toml, heldout, heldout_markdown, report_markdown
 from ..tuner.robust_es import cmaes_minmax
@@ -36,7 +36,7 @@ def _with_gains(raw: dict, path: Path) -> dict:
 
 
 def run_tune(
-    tc: dict,
+    tc: TuneConfig,
     out: str | Path,
     *,
     resume: bool = False,
@@ -63,40 +63,40 @@ def run_tune(
     devs = select_devices(devices)
     out = Path(out)
     if is_writer():
-        atomic_write(out / "config.toml", toml_dumps(tc))
+        atomic_write(out / "config.toml", toml_dumps(tc.to_dict()))
     with _work_dir(out, resume) as work:
         run = Run(tc, devs, log=log)
-        steps = tc["optim"]["steps"]
+        steps = tc.optim.steps
         log(
             f"tuning {', '.join(p.name for p in run.params)} of {run.controller} on "
-            f"'{tc['scenarios']['family']}' scenarios, {steps} steps, {len(devs)} device(s)"
+            f"'{tc.scenarios.family}' scenarios, {steps} steps, {len(devs)} device(s)"
         )
-        es_minmax = tc["robust"]["method"] == "cmaes"
+        es_minmax = tc.robust.method == "cmaes"
         res = (cmaes_minmax if es_minmax else train)(run, work, resume=resume, progress=progress)
         log(f"selected: the gains of step {res['step']} (validation cost {res['val']['total']:.4g})")
         if res["step"] == 0:
             log("warning: no validated step beat the starting gains; gains.toml holds the start")
         # what the costs are normalised by: the paper's gains, or the preset's / a gains file's
         start = (
-            ("paper" if tc["base"]["preset"] == "paper" else f"{tc['base']['preset']} preset")
-            if not tc["base"]["gains"]
+            ("paper" if tc.base.preset == "paper" else f"{tc.base.preset} preset")
+            if not tc.base.gains
             else "start gains"
         )
         candidates = {start: run.u0, "tuned (CMA-ES min-max)" if es_minmax else "tuned (gradient)": res["u"]}
-        budget = steps * run.pad(tc["scenarios"]["batch"])
+        budget = steps * run.pad(tc.scenarios.batch)
         es = None
-        if tc["baseline"]["method"] != "none":
+        if tc.baseline.method != "none":
             if status is not None:
-                status(f"gradient-free baseline: {tc['baseline']['method']} with the same {budget} rollouts")
+                status(f"gradient-free baseline: {tc.baseline.method} with the same {budget} rollouts")
             es = run_baseline(run, budget)
             candidates[es["label"]] = es["u"]
-        log(f"held-out evaluation: {len(candidates)} gain sets on {tc['scenarios']['test']} test scenarios")
+        log(f"held-out evaluation: {len(candidates)} gain sets on {tc.scenarios.test} test scenarios")
         table = heldout(run, candidates)
-        md = heldout_markdown(table, tc["scenarios"]["test"], tc["eval"]["T"], tc["cost"]["tracking"])
+        md = heldout_markdown(table, tc.scenarios.test, tc.eval.T, tc.cost.tracking)
         long = _long_horizon(run, candidates, tuned=list(candidates)[1], log=log)
         if long:
             md += (
-                f"\nLong horizon ({tc['eval']['long_T']:g} s, {tc['eval']['long_starts']} rest starts on the "
+                f"\nLong horizon ({tc.eval.long_T:g} s, {tc.eval.long_starts} rest starts on the "
                 "nominal airframe, jaxsmc.batch.long_horizon):\n\n" + LH.markdown(long)
             )
         report = report_markdown(run, res, es, md, start)  # evaluates: on every process
@@ -123,14 +123,14 @@ def run_tune(
 def _long_horizon(run: Run, candidates: dict, tuned: str, log) -> dict:
     """The long-horizon check (``eval.long_T`` s, ``eval.long_starts`` starts; none when 0) of
     every candidate's gains; warns when the tuned gains do not pass it."""
-    T, n = run.tc["eval"]["long_T"], run.tc["eval"]["long_starts"]
+    T, n = run.tc.eval.long_T, run.tc.eval.long_starts
     if not T:
         return {}
     out = {}
     for name, u in candidates.items():
         log(f"long-horizon check of the {name} gains: {n} rest starts over {T:g} s ...")
-        cfg = LH.at_horizon(R.apply(run.cfg(run.tc["eval"]["T"]), run.params, u), T)
-        out[name] = LH.check(cfg, n, seed=run.tc["scenarios"]["seed"])
+        cfg = LH.at_horizon(R.apply(run.cfg(run.tc.eval.T), run.params, u), T)
+        out[name] = LH.check(cfg, n, seed=run.tc.scenarios.seed)
         log("  " + LH.line(out[name]))
     if not out[tuned]["ok"]:
         log(f"warning: the tuned gains do not pass the {T:g} s long-horizon check")
@@ -163,7 +163,7 @@ def _figures(run: Run, res: dict, out: Path, start: str) -> list[Path]:
     from .. import plots  # matplotlib loads when a figure is drawn, not with jaxsmc
 
     z = np.load(out / "gains_history.npz")
-    switches = tuple(int(step) for step, _ in run.tc["optim"]["horizons"][1:])
+    switches = tuple(int(step) for step, _ in run.tc.optim.horizons[1:])
     paths = plots.tuning_figures(
         res["history"],
         {k: z[k] for k in z.files},
@@ -172,7 +172,7 @@ def _figures(run: Run, res: dict, out: Path, start: str) -> list[Path]:
         selected=res["step"],
         switches=switches,
     )
-    raw = base_raw(run.tc, run.tc["eval"]["T"])
+    raw = base_raw(run.tc, run.tc.eval.T)
     before = experiment.run(raw)
     after = experiment.run(_with_gains(raw, out / "gains.toml"))
     return paths + paper_figures(
