@@ -448,7 +448,7 @@ from jaxsmc.robust import attack as A
 from jaxsmc.tuner import reparam as R
 from jaxsmc.workflows.attack_job import nominal_scale
 
-base = default_config()
+base = default_config().to_dict()   # TOML tables, changed below and validated
 base["optim"].update(steps=size(2, 4, 30), val_every=size(2, 3, 5), horizons=[[0, 0.2 if SMALL else 2.0]], warmup=1)
 base["scenarios"].update(batch=size(4, 8, 16), val=size(4, 8, 32), test=size(4, 16, 64))
 base["eval"] = {"T": T}
@@ -479,7 +479,7 @@ results["minmax-cmaes"] = cmaes_minmax(run_es, Path("out/05/tune_minmax_cmaes"),
         ),
         (
             "code",
-            """n, Te = run.tc["scenarios"]["test"], run.tc["eval"]["T"]
+            """n, Te = run.tc.scenarios.test, run.tc.eval.T
 cfg_e = run.cfg(Te)
 ctx = A.Context(cfg_e, dset, "itae", nominal_scale(cfg_e), run.devices, size(8, 16, 128))
 rows = []

@@ -14,9 +14,13 @@ from jaxsmc.batch import scenarios as S
 from jaxsmc.sim.config import ConfigError
 
 
+def _airframe() -> dict:
+    """The packaged airframe family's ranges as a TOML table."""
+    return families.table(families.load_spec("airframe").airframe)
+
+
 def _draw(n=64, preset="crazyflie", **over):
-    spec = families.load_spec("airframe")
-    spec["airframe"].update(over)
+    spec = families.validate_spec({"airframe": {**_airframe(), **over}})
     raw = jaxsmc.load(preset, overrides=["plant.kind=rigid"])
     families.check_airframe(spec, raw)
     cfg = jaxsmc.build(raw, np.float64)
@@ -25,7 +29,7 @@ def _draw(n=64, preset="crazyflie", **over):
 
 def test_draws_perturb_plant_and_rotors_within_the_ranges_and_the_controller_keeps_the_nominal():
     cfg, batch = _draw(t_min=[0.0, 0.3])
-    spec = {**families.load_spec("airframe")["airframe"], "t_min": [0.0, 0.3]}
+    spec = {**_airframe(), "t_min": [0.0, 0.3]}
     ap, nom = batch.actuator_params, cfg.actuator_params
     ratio = lambda a, b: np.asarray(a).ravel() / float(b)  # noqa: E731
     for key in ("tau_up", "tau_down"):
@@ -70,7 +74,7 @@ def test_the_batch_flies_and_a_slower_motor_is_what_the_rollout_sees():
 )
 def test_bad_ranges_are_named(over, needle):
     with pytest.raises(ConfigError, match=needle):
-        spec = families.validate_spec({"airframe": {**families.load_spec("airframe")["airframe"], **over}})
+        spec = families.validate_spec({"airframe": {**_airframe(), **over}})
         families.check_airframe(spec, jaxsmc.load("crazyflie"))
 
 

@@ -27,7 +27,7 @@ def test_the_table_takes_the_family_defaults_and_round_trips():
     dset = _set()
     spec = dset.airframe_spec
     assert list(spec) == list(families.FAMILIES["airframe"])  # every key, in the family's order
-    assert spec["tau_up"] == [0.5, 2.0] and spec["kf"] == families.FAMILIES["airframe"]["kf"][0]
+    assert spec["tau_up"] == [0.5, 2.0] and spec["kf"] == list(families.FAMILIES["airframe"]["kf"].default)
     assert set_toml.from_dict(dset.to_toml()).airframe == dset.airframe
     assert dset.box()[0]["airframe"].shape == (len(spec) + 2 + 5,)  # inertia 3, drag 6
     assert Z.DisturbanceSet().box()[0]["airframe"].shape == (0,)

@@ -1,5 +1,7 @@
 """Scenario sampling: determinism, disjoint splits, documented bounds, bad specs."""
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -25,12 +27,23 @@ def test_same_key_same_batch_and_prefix_stability():
         np.testing.assert_array_equal(a[k][25:35], c[k], err_msg=k)  # scenario i is scenario i
 
 
+def test_a_validated_spec_is_frozen_typed_and_round_trips():
+    spec = families.validate_spec({"sines": {"K": 4}, "rest": {}})
+    assert spec.enabled() == ("sines", "rest") and spec.paper is None and spec.airframe is None
+    assert spec.sines.K == 4 and spec.sines.D == (0.2, 1.5) and spec.rest.offset == (-1.0, 1.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.sines.K = 2  # type: ignore[misc]
+    assert families.validate_spec(spec.to_dict()) == spec  # an evaluation manifest's spec
+    assert hash(spec) == hash(families.validate_spec({"sines": {"K": 4}, "rest": {}}))  # it keys the sampler
+    assert spec.to_dict()["sines"] == {"K": 4, "D": [0.2, 1.5], "xi": [0.5, 3.0], "freq": [0.2, 6.0]}
+
+
 def test_next_batch_does_not_recompile():
     """A tuning draws a batch every few steps: the same spec and size must reuse the compiled
     sampler, for any key and start (a retrace cost 1.4 s a batch of 256)."""
     spec = families.validate_spec(ALL)
     S.sample(S.split_key(0, "train"), spec, 16)
-    sampler = S._sampler(S._freeze(spec))
+    sampler = S._sampler(spec)
     size = sampler._cache_size()
     for seed, start in ((0, 16), (3, 160)):
         S.sample(S.split_key(seed, "val"), families.validate_spec(ALL), 16, start=start)

@@ -51,7 +51,9 @@ def test_a_validated_config_is_frozen_typed_and_changed_by_updated():
     small = TC.updated(tc, optim={"steps": 3}, scenarios={"batch": 4})
     assert (small.optim.steps, small.scenarios.batch, tc.optim.steps) == (3, 4, 100)
     assert small.cost == tc.cost  # the other sections as they were
-    with pytest.raises(ConfigError, match=r"optim.steps: 0 is out of range; expected a whole number in \[1, inf\)"):
+    with pytest.raises(
+        ConfigError, match=r"optim.steps: 0 is out of range; expected a whole number in \[1, inf\)"
+    ):
         TC.updated(tc, optim={"steps": 0})
     with pytest.raises(ConfigError, match=r"unknown key optim.'stepz' \(did you mean 'steps'\?\)"):
         TC.updated(tc, optim={"stepz": 3})

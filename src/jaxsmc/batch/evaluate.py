@@ -37,6 +37,7 @@ from ..sim.built import Config
 from ..sim.config import ConfigError
 from ..sim.metrics import Metrics
 from ..sim.rollout import init_carry, rollout, vary_like
+from . import families
 from . import scenarios as S
 
 AXIS = "scenarios"
@@ -209,7 +210,7 @@ class Progress(NamedTuple):
 
 def evaluate(
     cfg: Config,
-    spec: dict,
+    spec: families.Spec,
     *,
     n: int,
     seed: int = 0,

@@ -32,7 +32,8 @@ from ..dynamics import disturbances as D
 from ..dynamics.rotors import RotorParams
 from ..sim.built import Config
 from ..sim.config import ConfigError
-from .families import FAMILIES, FAMILY_IDS
+from . import families
+from .families import FAMILIES, FAMILY_IDS, Spec
 
 SPLITS = {"train": 1, "val": 2, "test": 3}
 
@@ -68,20 +69,20 @@ def _u(key, lo_hi, shape=()):
     return jax.random.uniform(key, shape, jnp.float32, lo, hi)
 
 
-def _draw_one(key, spec: dict) -> dict:
+def _draw_one(key, spec: Spec) -> dict:
     """One scenario's parameters (no batch axis)."""
     k = lambda fam, i=0: jax.random.fold_in(jax.random.fold_in(key, FAMILY_IDS[fam]), i)  # noqa: E731
     out: dict[str, Any] = {"seed": jax.random.bits(jax.random.fold_in(key, 0), (), jnp.uint32)}
-    if "paper" in spec:
-        out["paper"] = {"amplitude": _u(k("paper"), spec["paper"]["amplitude"])}
-    if "sines" in spec:
-        s = spec["sines"]
-        K = s["K"]
+    if spec.paper is not None:
+        out["paper"] = {"amplitude": _u(k("paper"), spec.paper.amplitude)}
+    if spec.sines is not None:
+        s = spec.sines
+        K = s.K
         raw = _u(k("sines", 0), (0.05, 1.0), (6, K))
-        freq = _u(k("sines", 1), s["freq"], (6, K))
+        freq = _u(k("sines", 1), s.freq, (6, K))
         phase = _u(k("sines", 2), (0.0, 2 * np.pi), (6, K))
-        Dm = _u(k("sines", 3), s["D"], (6, 1))
-        xim = _u(k("sines", 4), s["xi"], (6, 1))
+        Dm = _u(k("sines", 3), s.D, (6, 1))
+        xim = _u(k("sines", 4), s.xi, (6, 1))
         amp = raw * Dm / jnp.sum(raw, axis=1, keepdims=True)  # sum |a| = D
         slope = jnp.sum(amp * freq, axis=1, keepdims=True)
         amp = amp * jnp.minimum(1.0, xim / jnp.maximum(slope, 1e-30))  # sum |a| w <= xi
@@ -92,31 +93,31 @@ def _draw_one(key, spec: dict) -> dict:
             "D": jnp.sum(amp, axis=1),
             "xi": jnp.sum(amp * freq, axis=1),
         }
-    if "gusts" in spec:
-        g = spec["gusts"]
-        L = _u(k("gusts", 1), g["length_scale"])
+    if spec.gusts is not None:
+        g = spec.gusts
+        L = _u(k("gusts", 1), g.length_scale)
         out["gusts"] = {
-            "sigma": _u(k("gusts", 0), g["sigma"], (3,)),
+            "sigma": _u(k("gusts", 0), g.sigma, (3,)),
             "length_scale": L,
-            "tau": L / g["airspeed"],
+            "tau": L / g.airspeed,
         }
-    if "steps" in spec:
-        s = spec["steps"]
+    if spec.steps is not None:
+        st = spec.steps
         out["steps"] = {
-            "time": _u(k("steps", 0), s["time"], (6, s["J"])),
-            "size": _u(k("steps", 1), s["size"], (6, s["J"])),
+            "time": _u(k("steps", 0), st.time, (6, st.J)),
+            "size": _u(k("steps", 1), st.size, (6, st.J)),
         }
-    if "model" in spec:
-        m = spec["model"]
+    if spec.model is not None:
+        m = spec.model
         out["model"] = {
-            "mass": _u(k("model", 0), m["mass"]),
-            "inertia": _u(k("model", 1), m["inertia"], (3,)),
-            "drag": _u(k("model", 2), m["drag"], (6,)),
+            "mass": _u(k("model", 0), m.mass),
+            "inertia": _u(k("model", 1), m.inertia, (3,)),
+            "drag": _u(k("model", 2), m.drag, (6,)),
         }
-    if "initial" in spec:
-        i = spec["initial"]
+    if spec.initial is not None:
+        i = spec.initial
         parts = [
-            _u(k("initial", j), i[name], (3,))
+            _u(k("initial", j), getattr(i, name), (3,))
             for j, name in enumerate(("position", "velocity", "angle", "rate"))
         ]
         # state order (x, xdot, y, ydot, z, zdot, phi, phidot, ...): interleave value and rate
@@ -126,17 +127,17 @@ def _draw_one(key, spec: dict) -> dict:
             .transpose(0, 2, 1)
             .reshape(12)
         }
-    if "noise" in spec:
-        n = spec["noise"]
-        out["noise"] = {
-            "std": jnp.asarray([n["position"], n["velocity"]] * 3 + [n["angle"], n["rate"]] * 3, jnp.float32)
-        }
-    if "rest" in spec:
-        out["rest"] = {"offset": _u(k("rest"), spec["rest"]["offset"], (3,))}
-    if "airframe" in spec:
-        a = spec["airframe"]
+    if spec.noise is not None:
+        n = spec.noise
+        out["noise"] = {"std": jnp.asarray([n.position, n.velocity] * 3 + [n.angle, n.rate] * 3, jnp.float32)}
+    if spec.rest is not None:
+        out["rest"] = {"offset": _u(k("rest"), spec.rest.offset, (3,))}
+    if spec.airframe is not None:
         shapes = {"inertia": (3,), "drag": (6,)}
-        out["airframe"] = {key: _u(k("airframe", j), a[key], shapes.get(key, ())) for j, key in enumerate(a)}
+        ranges = families.table(spec.airframe)
+        out["airframe"] = {
+            key: _u(k("airframe", j), r, shapes.get(key, ())) for j, (key, r) in enumerate(ranges.items())
+        }
     return out
 
 
@@ -147,31 +148,22 @@ def split_key(seed: int, split: str):
     return jax.random.fold_in(jax.random.key(seed), SPLITS[split])
 
 
-def _freeze(spec: dict) -> tuple:
-    """A validated spec as a hashable value (lists become tuples), to key the compiled sampler."""
-    return tuple(
-        (fam, tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in table.items()))
-        for fam, table in spec.items()
-    )
-
-
 @functools.lru_cache(maxsize=32)
-def _sampler(frozen: tuple):
-    """Compiled ``(key, indices (n,)) -> draws`` for one spec: built once per spec, so drawing a
-    new batch (a tuning draws one every few steps) does not retrace or recompile."""
-    spec = {fam: {k: list(v) if isinstance(v, tuple) else v for k, v in table} for fam, table in frozen}
+def _sampler(spec: Spec):
+    """Compiled ``(key, indices (n,)) -> draws`` for one spec (hashable): built once per spec, so
+    drawing a new batch (a tuning draws one every few steps) does not retrace or recompile."""
     return jax.jit(jax.vmap(lambda key, i: _draw_one(jax.random.fold_in(key, i), spec), in_axes=(None, 0)))
 
 
-def sample(key, spec: dict, n: int, start: int = 0) -> Scenarios:
+def sample(key, spec: Spec, n: int, start: int = 0) -> Scenarios:
     """Scenarios ``start … start+n-1`` of the stream ``key`` (see :func:`split_key`)."""
     if n < 1:
         raise ConfigError(f"scenario count must be positive, got {n}")
     idx = jnp.arange(start, start + n, dtype=jnp.int32)
-    draws = _sampler(_freeze(spec))(key, idx)
+    draws = _sampler(spec)(key, idx)
     last = lambda a: jnp.moveaxis(a, 0, -1)  # noqa: E731  (batch becomes the minor axis)
     draws = jax.tree.map(last, draws)
-    delay = spec.get("airframe", {}).get("delay", (0.0, 0.0))[1]
+    delay = 0.0 if spec.airframe is None else spec.airframe.delay[1]
     return Scenarios(index=idx, seed=draws.pop("seed"), **draws, sensing_delay_max=float(delay))
 
 

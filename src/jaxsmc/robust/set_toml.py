@@ -82,7 +82,7 @@ def from_dict(raw: dict) -> DisturbanceSet:
         for i, k in enumerate(OFFSET_GROUPS)
     )
     if "airframe" in raw:  # the scenario family's checks and defaults
-        table = families.validate_spec({"airframe": raw["airframe"]})["airframe"]
+        table = families.table(families.validate_spec({"airframe": raw["airframe"]}).airframe)
         kw["airframe"] = tuple((k, float(lo), float(hi)) for k, (lo, hi) in table.items())
     out = dataclasses.replace(base, **kw)
     if out.K == 0 and out.J == 0:

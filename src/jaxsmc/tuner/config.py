@@ -70,8 +70,6 @@ def _text(default: str) -> Any:
     return _f(default, Field("text"))
 
 
-
-
 @dataclasses.dataclass(frozen=True)
 class Base:
     """``[base]``: the simulator config tuned."""

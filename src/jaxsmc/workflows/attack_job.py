@@ -173,7 +173,7 @@ def run_attack(
         raise ConfigError(f"--keep {keep}: must be at least 1")
     A.check_budget(budget, starts)
     if dset.airframe:  # every draw must hover, on a rotor airframe
-        families.check_airframe({"airframe": dset.airframe_spec}, raw)
+        families.check_airframe(families.validate_spec({"airframe": dset.airframe_spec}), raw)
     devs = select_devices(devices)
     out = Path(out)
     cfg = build(raw)

@@ -93,7 +93,7 @@ def run_evaluate(
         raise ConfigError(f"--chunk {chunk} must be a multiple of the {len(devs)} device(s)")
     manifest = {
         "config": raw,
-        "spec": spec,
+        "spec": spec.to_dict(),
         "n": scenarios,
         "seed": seed,
         "split": split,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import jax
 
+from ..batch import families
 from ..batch import scenarios as S
 from ..io import atomic_write, toml_dumps, write_json, write_npz
 from ..sim.config import ConfigError
@@ -88,7 +89,9 @@ def run_replay(eval_dir: str | Path, scenario: int, out: str | Path | None = Non
         raise ConfigError(f"--scenario {scenario}: the evaluation has scenarios 0..{man['n'] - 1}")
     if man["dtype"] == "float64":
         jax.config.update("jax_enable_x64", True)
-    sc = S.sample(S.split_key(man["seed"], man["split"]), man["spec"], 1, start=scenario)
+    sc = S.sample(
+        S.split_key(man["seed"], man["split"]), families.validate_spec(man["spec"]), 1, start=scenario
+    )
     res = experiment.run(man["config"], sc)
     out = Path(out) if out else src / f"replay_{scenario}"
     paths = _write_run(res, out) + paper_figures({f"scenario {scenario}": res}, out)
