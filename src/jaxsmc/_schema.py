@@ -67,6 +67,24 @@ def did_you_mean(word: str, known) -> str:
     return f" (did you mean {near[0]!r}?)" if near else ""
 
 
+def freeze(value):
+    """A checked value as a frozen one: lists become tuples (recursively), tables stay tables."""
+    if isinstance(value, (tuple, list)):
+        return tuple(freeze(x) for x in value)
+    if isinstance(value, dict):
+        return {k: freeze(x) for k, x in value.items()}
+    return value
+
+
+def thaw(value):
+    """The TOML form of a frozen value: tuples back to lists (recursively)."""
+    if isinstance(value, (tuple, list)):
+        return [thaw(x) for x in value]
+    if isinstance(value, dict):
+        return {k: thaw(x) for k, x in value.items()}
+    return value
+
+
 _CONTAINERS = {"text": str, "list": list, "table": dict}
 
 

@@ -48,7 +48,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from .._schema import ConfigError, Field, check_value, did_you_mean
+from .._schema import ConfigError, Field, check_value, did_you_mean, freeze, thaw
 
 
 class Key(NamedTuple):
@@ -195,10 +195,7 @@ class Spec:
 
 def table(family) -> dict[str, Any]:
     """One family's settings as a TOML table (ranges as lists)."""
-    return {
-        f.name: list(v) if isinstance(v := getattr(family, f.name), tuple) else v
-        for f in dataclasses.fields(family)
-    }
+    return {f.name: thaw(getattr(family, f.name)) for f in dataclasses.fields(family)}
 
 
 FAMILY_CLASSES: dict[str, Any] = {
@@ -245,11 +242,10 @@ def validate_spec(spec: dict) -> Spec:
                 )
         values = {}
         for key, k in fields.items():
-            default = list(k.default) if isinstance(k.default, tuple) else k.default
-            v = check_value(f"{fam}.{key}", k.field, table.get(key, default))
+            v = check_value(f"{fam}.{key}", k.field, table.get(key, thaw(k.default)))
             if k.field.kind == "vec" and v[0] > v[1]:
                 raise ConfigError(f"{fam}.{key}: min {v[0]:g} > max {v[1]:g}")
-            values[key] = tuple(v) if isinstance(v, list) else v
+            values[key] = freeze(v)
         out[fam] = FAMILY_CLASSES[fam](**values)
     return Spec(**out)
 

@@ -32,7 +32,6 @@ from ..dynamics import disturbances as D
 from ..dynamics.rotors import RotorParams
 from ..sim.built import Config
 from ..sim.config import ConfigError
-from . import families
 from .families import FAMILIES, FAMILY_IDS, Spec
 
 SPLITS = {"train": 1, "val": 2, "test": 3}
@@ -134,7 +133,7 @@ def _draw_one(key, spec: Spec) -> dict:
         out["rest"] = {"offset": _u(k("rest"), spec.rest.offset, (3,))}
     if spec.airframe is not None:
         shapes = {"inertia": (3,), "drag": (6,)}
-        ranges = families.table(spec.airframe)
+        ranges = dataclasses.asdict(spec.airframe)
         out["airframe"] = {
             key: _u(k("airframe", j), r, shapes.get(key, ())) for j, (key, r) in enumerate(ranges.items())
         }

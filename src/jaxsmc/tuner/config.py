@@ -37,7 +37,7 @@ import tomllib
 from importlib import resources
 from typing import Any
 
-from .._schema import Field, check_value, did_you_mean
+from .._schema import Field, check_value, did_you_mean, freeze, thaw
 from ..batch import families
 from ..batch.long_horizon import WINDOW as LONG_WINDOW
 from ..control import surrogates
@@ -47,8 +47,6 @@ from . import reparam as R
 
 def _f(default, spec: Field) -> Any:
     """A section field: its default and its schema."""
-    if isinstance(default, tuple):
-        return dataclasses.field(default=default, metadata={"spec": spec})
     if isinstance(default, dict):
         return dataclasses.field(default_factory=lambda: dict(default), metadata={"spec": spec})
     return dataclasses.field(default=default, metadata={"spec": spec})
@@ -180,23 +178,6 @@ class Robust:
     penalty: float = _real(20.0, 0.0)
 
 
-def _thaw(v):
-    """Tuples back to the lists of TOML (recursively)."""
-    if isinstance(v, (tuple, list)):
-        return [_thaw(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _thaw(x) for k, x in v.items()}
-    return v
-
-
-def _freeze(v):
-    if isinstance(v, (tuple, list)):
-        return tuple(_freeze(x) for x in v)
-    if isinstance(v, dict):
-        return {k: _freeze(x) for k, x in v.items()}
-    return v
-
-
 @dataclasses.dataclass(frozen=True)
 class TuneConfig:
     """A validated tuning config (:func:`validate`): one frozen section object per ``[section]``,
@@ -215,7 +196,7 @@ class TuneConfig:
         """The config as TOML's nested tables (every field, lists for tuples): what ``config.toml``
         of a run holds; :func:`validate` of it gives this config back."""
         return {
-            sec: {f.name: _thaw(getattr(getattr(self, sec), f.name)) for f in dataclasses.fields(cls)}
+            sec: {f.name: thaw(getattr(getattr(self, sec), f.name)) for f in dataclasses.fields(cls)}
             for sec, cls in SECTIONS.items()
         }
 
@@ -317,7 +298,7 @@ def validate(raw: dict) -> TuneConfig:
     for sec, fields in SCHEMA.items():
         given = raw.get(sec, {})
         values = {
-            k: _freeze(check_value(f"{sec}.{k}", field, copy.deepcopy(given.get(k, DEFAULTS[sec][k]))))
+            k: freeze(check_value(f"{sec}.{k}", field, copy.deepcopy(given.get(k, DEFAULTS[sec][k]))))
             for k, field in fields.items()
         }
         sections[sec] = SECTIONS[sec](**values)
@@ -355,7 +336,7 @@ def _check_rules(tc: TuneConfig) -> None:
         raise ConfigError(f"optim.rollback: 0 (off) or a factor above 1, got {o.rollback:g}")
     hz = o.horizons
     if not (hz and all(isinstance(h, tuple) and len(h) == 2 for h in hz)):
-        raise ConfigError(f"optim.horizons: expected [[from_step, seconds], ...], got {_thaw(hz)!r}")
+        raise ConfigError(f"optim.horizons: expected [[from_step, seconds], ...], got {thaw(hz)!r}")
     if hz[0][0] != 0 or any(b[0] <= a[0] for a, b in zip(hz, hz[1:])):
         raise ConfigError("optim.horizons: steps must start at 0 and increase")
     for i, (_, T) in enumerate(hz):
