@@ -322,7 +322,8 @@ def updated(tc: TuneConfig, **sections: dict) -> TuneConfig:
 def _check_rules(tc: TuneConfig) -> None:
     """The rules between fields of a config whose fields are each valid."""
     sc, c, o = tc.scenarios, tc.cost, tc.optim
-    tuned_params(tc)  # the base config must load, and name the tuned gains of its controller
+    raw = base_raw(tc)  # the base config must load
+    tuned_params(tc, raw)  # and name the tuned gains of its controller
     if c.w_position + c.w_attitude <= 0:
         raise ConfigError("cost: w_position + w_attitude must be positive")
     if 0 < c.term_cap < 1:
@@ -382,7 +383,7 @@ def _check_rules(tc: TuneConfig) -> None:
         from ..robust.set_toml import load_set
 
         load_set(r.set or None)
-    families.check_airframe(families.load_spec(sc.family), base_raw(tc))
+    families.check_airframe(families.load_spec(sc.family), raw)
 
 
 def base_raw(tc: TuneConfig, T: float | None = None, train: bool = False) -> dict:
@@ -395,13 +396,16 @@ def base_raw(tc: TuneConfig, T: float | None = None, train: bool = False) -> dic
     return load(b.preset, surface=b.surface or None, overrides=over, gains_file=b.gains or None)
 
 
-def tuned_params(tc: TuneConfig) -> tuple:
+def tuned_params(tc: TuneConfig, raw: dict | None = None) -> tuple:
     """The tuned parameters (:func:`jaxsmc.tuner.reparam.make_params`) of ``tune.params`` and
-    ``tune.bounds``, from the gain table of the base config's controller."""
-    return R.make_params(tc.tune.params, tc.tune.bounds, tunable_specs(base_raw(tc)))
+    ``tune.bounds``, from the gain table of the base config's controller (``raw``: that config,
+    :func:`base_raw` of ``tc``, when the caller has it already)."""
+    raw = base_raw(tc) if raw is None else raw
+    return R.make_params(tc.tune.params, tc.tune.bounds, tunable_specs(raw))
 
 
-def controller_name(tc: TuneConfig) -> str:
+def controller_name(tc: TuneConfig, raw: dict | None = None) -> str:
     """What the tuned controller is called in the run's lines and files: ``base.surface``, or
-    the controller kind of the base preset when that is empty (e.g. ``pid``)."""
-    return tc.base.surface or base_raw(tc)["controller"]["kind"]
+    the controller kind of the base preset when that is empty (e.g. ``pid``); ``raw`` as in
+    :func:`tuned_params`."""
+    return tc.base.surface or (base_raw(tc) if raw is None else raw)["controller"]["kind"]

@@ -81,13 +81,14 @@ class Run:
 
     def __post_init__(self):
         tc = self.tc
+        raw = base_raw(tc)  # read once; each horizon replaces fields of the config built from it
         derived = {
-            "params": tuned_params(tc),
-            "controller": controller_name(tc),
+            "params": tuned_params(tc, raw),
+            "controller": controller_name(tc, raw),
             "spec": families.load_spec(tc.scenarios.family),
             "keys": {s: S.split_key(tc.scenarios.seed, s) for s in S.SPLITS},
             "cache": Cache(),
-            "base": build(base_raw(tc)),  # read once; each horizon replaces fields of it
+            "base": build(raw),
             "ops": surrogates.make(tc.optim.surrogate),
         }
         for name, value in derived.items():
